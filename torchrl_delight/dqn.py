@@ -1,0 +1,216 @@
+"""DQN with the delight gate on each squared TD error."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, dispatch
+from torch import nn
+from torch.func import functional_call
+from torchrl.envs.utils import step_mdp
+from torchrl.modules import QValueActor, QValueModule
+from torchrl.objectives import DQNLoss
+from torchrl.objectives.utils import distance_loss
+
+from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings
+from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, masked_mean, surprisal
+
+
+class DelightDQNLoss(GateSettings, DQNLoss):
+    r"""Delightful DQN: DQN whose per-transition loss is weighted by a delight gate.
+
+    With TD error :math:`\delta = Q_\theta(s, a) - y` (``y`` the value estimator's
+    target; double DQN and TD(0) by default in the study), the surprisal of the
+    taken action under a softmax over Q-values, and the delight:
+
+    .. math::
+
+        \ell = -\log \operatorname{softmax}(Q_\theta(s, \cdot))_a, \qquad
+        \chi = |\delta| \, \ell, \qquad
+        w = \sigma\!\left(\frac{\chi - \lambda}{\eta}\right),
+
+        \mathcal{L} = \frac{1}{|B|} \sum_{(s, a, r, s') \in B} w \, \delta^2
+
+    (with ``loss_function="l2"``; other loss functions replace ``delta^2``). ``w``
+    carries no gradient. With a prioritized buffer the buffer's importance weights
+    reduce the loss as in :class:`~torchrl.objectives.DQNLoss`, and
+    ``delta^2`` is written to the ``priority`` key for
+    ``update_tensordict_priority``.
+
+    Args:
+        value_network: a :class:`~torchrl.modules.QValueActor` or an ``nn.Module``
+            mapping observations to action values, as for ``DQNLoss``.
+
+    Keyword Args:
+        eta (float): gate temperature, finite and positive. Defaults to 1.
+        gate (str): ``"sigmoid"``, ``"hard"`` or ``"none"`` (plain DQN).
+        threshold (float): shift ``lambda`` of the gate. Defaults to 0.
+        **kwargs: passed to :class:`~torchrl.objectives.DQNLoss`
+            (``double_dqn``, ``delay_value``, ``action_space``, ``loss_function``, ...).
+
+    The output holds ``loss`` (the key ``DQNLoss`` uses) and detached diagnostics:
+    ``gate_mean``, ``gate_kept_fraction``, ``delight_mean``, ``surprisal_mean``,
+    ``entropy`` (of the softmax over Q-values) and ``td_error_abs_mean``.
+
+    For the usual value network (a ``QValueActor`` around one ``nn.Module`` that
+    reads one observation key, no action mask), the Q-values are computed by calling
+    that module directly, bypassing TensorDict dispatch; any other network goes
+    through its TensorDict interface. Both give the same numbers.
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Categorical
+        >>> from torchrl.modules import QValueActor
+        >>> from torchrl_delight import DelightDQNLoss
+        >>> n_obs, n_act, batch = 4, 3, 8
+        >>> qnet = QValueActor(nn.Linear(n_obs, n_act), in_keys=["observation"], spec=Categorical(n_act))
+        >>> loss = DelightDQNLoss(qnet, eta=1.0, double_dqn=True, delay_value=True)
+        >>> loss.make_value_estimator(gamma=0.99)
+        >>> data = TensorDict({
+        ...     "observation": torch.randn(batch, n_obs),
+        ...     "action": torch.randint(n_act, (batch,)),
+        ...     "next": {
+        ...         "observation": torch.randn(batch, n_obs),
+        ...         "reward": torch.randn(batch, 1),
+        ...         "done": torch.zeros(batch, 1, dtype=torch.bool),
+        ...         "terminated": torch.zeros(batch, 1, dtype=torch.bool),
+        ...     },
+        ... }, [batch])
+        >>> out = loss(data)
+        >>> out["loss"].backward()
+        >>> bool(0 < out["gate_mean"] < 1)
+        True
+    """
+
+    @dataclass
+    class _AcceptedKeys(DQNLoss._AcceptedKeys):
+        """The tensordict keys this loss reads and writes; set them with :meth:`set_keys`.
+
+        Same keys as :class:`~torchrl.objectives.DQNLoss`.
+        """
+
+    default_keys = _AcceptedKeys
+    # Declared here, not inherited: see DelightReinforceLoss.out_keys.
+    out_keys = ["loss", *DIAGNOSTIC_KEYS, "td_error_abs_mean"]
+
+    def __init__(
+        self,
+        value_network,
+        *,
+        eta: float = 1.0,
+        gate: str = "sigmoid",
+        threshold: float = 0.0,
+        **kwargs,
+    ) -> None:
+        check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
+        super().__init__(value_network, **kwargs)
+        self._init_gate(eta, gate, threshold)
+        if self.action_space not in ("categorical", "one_hot"):
+            raise ValueError(
+                f"action_space must be categorical or one-hot for DelightDQNLoss, got {self.action_space!r}"
+            )
+        self._plain_q = _find_plain_q_network(self.value_network)
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
+        action_values, next_value = self._q_values(tensordict)
+        action = tensordict.get(self.tensor_keys.action)
+        chosen = _select_action(action_values, action, self.action_space)
+        target = self.value_estimator.value_estimate(
+            tensordict,
+            target_params=self.target_value_network_params,
+            next_value=next_value,
+        ).squeeze(-1)
+        td_error = (chosen - target).detach()
+        tensordict.set(self.tensor_keys.priority, td_error.pow(2).unsqueeze(-1), inplace=True)
+
+        log_softmax = torch.log_softmax(action_values.detach(), dim=-1)
+        ell = surprisal(_select_action(log_softmax, action, self.action_space))
+        chi = delight(td_error.abs(), ell)
+        weight = self.gate_weight(chi)
+        per_sample = weight * distance_loss(chosen, target, self.loss_function)
+
+        importance = None
+        if self.use_prioritized_weights in (True, "auto"):
+            importance = tensordict.get(self.tensor_keys.priority_weight, None)
+        out = {"loss": self._reduce_loss(per_sample, tensordict=tensordict, weights=importance)}
+        out.update(gate_diagnostics(weight, chi, ell))
+        probs = log_softmax.exp()
+        out["entropy"] = -(probs * log_softmax).sum(-1).mean()
+        out["td_error_abs_mean"] = masked_mean(td_error.abs())
+        return TensorDict(out, batch_size=[])
+
+    def _q_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """``Q(s, .)`` with gradient, and the detached bootstrap value of ``s'``, shaped like the reward."""
+        forward = self._forward_plain if self._plain_q is not None else self._forward_tensordict
+        action_values, next_target, next_online = forward(tensordict)
+        with torch.no_grad():
+            if self.double_dqn:
+                next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True))
+            else:
+                next_value = next_target.max(-1, keepdim=True).values
+        return action_values, next_value
+
+    def _forward_plain(self, tensordict):
+        module, in_key, target_prefix = self._plain_q
+        action_values = module(tensordict.get(in_key))
+        next_obs = tensordict.get(("next", in_key))
+        with torch.no_grad():
+            next_online = module(next_obs) if self.double_dqn or not self.delay_value else None
+            if not self.delay_value:
+                return action_values, next_online, next_online
+            # Read on every call (cheap): target updaters and load_state_dict write in place,
+            # but .to(device) may replace the tensors.
+            target = dict(self.target_value_network_params.get(target_prefix).flatten_keys(".").items())
+            next_target = functional_call(module, target, (next_obs,))
+        return action_values, next_target, next_online
+
+    def _forward_tensordict(self, tensordict):
+        action_value_key = self.tensor_keys.action_value
+        current = tensordict.select(*self.value_network.in_keys, strict=False).copy()
+        with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
+            action_values = self.value_network(current).get(action_value_key)
+        following = step_mdp(tensordict.select("next", strict=False), keep_other=False)
+        with torch.no_grad():
+            with self.value_network_params.data.to_module(self.value_network, preserve_module_state=False):
+                next_online = self.value_network(following.copy()).get(action_value_key)
+            if not self.delay_value:
+                return action_values, next_online, next_online
+            with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
+                next_target = self.value_network(following.copy()).get(action_value_key)
+        return action_values, next_target, next_online
+
+
+def _select_action(values: torch.Tensor, action: torch.Tensor, action_space: str) -> torch.Tensor:
+    """``values[..., a]`` for categorical (index) or one-hot actions."""
+    if action_space == "categorical":
+        if action.ndim != values.ndim:
+            action = action.unsqueeze(-1)
+        return values.gather(-1, action).squeeze(-1)
+    return (values * action.to(values.dtype)).sum(-1)
+
+
+def _find_plain_q_network(value_network) -> tuple[nn.Module, str, tuple] | None:
+    """The ``nn.Module`` inside a standard ``QValueActor``, its observation key and param prefix.
+
+    None where the network is anything else (several inputs, an action mask, a custom
+    head), which then goes through the TensorDict interface.
+    """
+    if not isinstance(value_network, QValueActor) or len(value_network.module) != 2:
+        return None
+    head, qvalue = value_network.module
+    if not (
+        isinstance(head, TensorDictModule)
+        and isinstance(qvalue, QValueModule)
+        and len(head.in_keys) == 1
+        and list(head.out_keys) == [qvalue.in_keys[0]]
+        and qvalue.action_mask_key is None
+        and isinstance(head.module, nn.Module)
+    ):
+        return None
+    return head.module, head.in_keys[0], ("module", "0", "module")

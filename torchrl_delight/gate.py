@@ -1,0 +1,138 @@
+"""The delight gate as plain tensor functions, usable without any loss module.
+
+Osband (2026), "Delightful Policy Gradient":
+
+.. math::
+
+    \\ell = -\\log \\pi(a \\mid s), \\qquad
+    \\chi = A \\cdot \\ell, \\qquad
+    w = \\sigma\\left(\\frac{\\chi - \\lambda}{\\eta}\\right)
+
+``w`` weights each gradient term and is never differentiated through: every
+function here that produces a gate returns a detached tensor.
+
+Example:
+    >>> import torch
+    >>> from torchrl_delight.gate import surprisal, delight, delight_gate
+    >>> log_prob = torch.log(torch.tensor([0.9, 0.05, 0.05]))
+    >>> advantage = torch.tensor([1.0, 2.0, -2.0])
+    >>> chi = delight(advantage, surprisal(log_prob))
+    >>> delight_gate(chi, eta=1.0).round(decimals=2)  # rare success kept, rare failure dropped
+    tensor([0.5300, 1.0000, 0.0000])
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Real
+
+import torch
+
+GATE_KINDS = ("sigmoid", "hard", "none")
+
+
+def surprisal(log_prob: torch.Tensor, clip: float | None = None) -> torch.Tensor:
+    """``-log_prob``, optionally clipped to ``[-clip, clip]``.
+
+    A continuous density can exceed 1, so ``-log pi`` can be negative and flip the
+    sign of delight; clipping bounds how far it can do so.
+    """
+    value = -log_prob
+    if clip is not None:
+        value = value.clamp(-clip, clip)
+    return value
+
+
+def delight(advantage: torch.Tensor, surprisal: torch.Tensor) -> torch.Tensor:
+    """``chi = advantage * surprisal``: large when a rare action turned out well."""
+    return advantage * surprisal
+
+
+def delight_gate(
+    chi: torch.Tensor,
+    eta: float = 1.0,
+    kind: str = "sigmoid",
+    threshold: float = 0.0,
+) -> torch.Tensor:
+    """The detached gate weight for delight ``chi``.
+
+    Args:
+        chi: delight, any shape.
+        eta: temperature, a finite positive number.
+        kind: ``"sigmoid"`` (``sigmoid((chi - threshold) / eta)``), ``"hard"`` (its
+            ``eta -> 0`` limit, ``1[chi > threshold]``) or ``"none"`` (constant 1,
+            the ungated baseline).
+        threshold: the paper's reference-code ``lam``.
+
+    Returns:
+        a tensor shaped like ``chi`` with values in ``[0, 1]``; always finite for
+        finite ``chi`` (``sigmoid`` saturates instead of overflowing).
+    """
+    check_gate_arguments(eta=eta, gate=kind, threshold=threshold)
+    chi = chi.detach()
+    if kind == "none":
+        return torch.ones_like(chi)
+    if kind == "hard":
+        return (chi > threshold).to(chi.dtype)
+    # torch.sigmoid maps +-inf to 1/0, so an overflowing ratio stays finite.
+    return torch.sigmoid((chi - threshold) / eta)
+
+
+def masked_mean(value: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean over the entries where ``mask`` is true (all entries if ``mask`` is None)."""
+    if mask is None:
+        return value.mean()
+    value = torch.where(mask, value, torch.zeros_like(value))
+    return value.sum() / mask.sum().clamp_min(1)
+
+
+def standardize(value: torch.Tensor, mask: torch.Tensor | None = None, eps: float = 1e-8) -> torch.Tensor:
+    """``(value - mean) / (std + eps)`` over the unmasked entries; masked entries become 0."""
+    mean = masked_mean(value, mask)
+    var = masked_mean((value - mean).pow(2), mask)
+    result = (value - mean) / (var.sqrt() + eps)
+    if mask is not None:
+        result = torch.where(mask, result, torch.zeros_like(result))
+    return result
+
+
+def gate_diagnostics(
+    weight: torch.Tensor,
+    chi: torch.Tensor,
+    surprisal: torch.Tensor,
+    mask: torch.Tensor | None = None,
+) -> dict[str, torch.Tensor]:
+    """Detached batch statistics of a gated update, for logging beside the losses."""
+    chi, surprisal = chi.detach(), surprisal.detach()
+    return {
+        "gate_mean": masked_mean(weight, mask),
+        "gate_kept_fraction": masked_mean((weight > 0.5).to(weight.dtype), mask),
+        "delight_mean": masked_mean(chi, mask),
+        "surprisal_mean": masked_mean(surprisal, mask),
+    }
+
+
+def check_gate_arguments(
+    *,
+    eta=1.0,
+    gate: str = "sigmoid",
+    threshold=0.0,
+    surprisal_clip=None,
+) -> None:
+    """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed."""
+    if not _is_real(eta) or not math.isfinite(eta) or eta <= 0:
+        raise ValueError(f"eta must be a finite positive number, got {eta!r}")
+    if gate not in GATE_KINDS:
+        raise ValueError(f"gate must be one of {', '.join(GATE_KINDS)}; got {gate!r}")
+    if not _is_real(threshold) or not math.isfinite(threshold):
+        raise ValueError(f"threshold must be a finite number, got {threshold!r}")
+    if surprisal_clip is not None and (
+        not _is_real(surprisal_clip) or not math.isfinite(surprisal_clip) or surprisal_clip <= 0
+    ):
+        raise ValueError(
+            f"surprisal_clip must be None or a finite positive number, got {surprisal_clip!r}"
+        )
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool)

@@ -1,0 +1,202 @@
+"""REINFORCE (actor-critic) with the delight gate on each policy-gradient term."""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, is_tensor_collection
+from tensordict.nn import CompositeDistribution, dispatch
+from torchrl.objectives import ReinforceLoss
+from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
+
+from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings
+from torchrl_delight.gate import (
+    check_gate_arguments,
+    delight,
+    gate_diagnostics,
+    masked_mean,
+    standardize,
+    surprisal,
+)
+
+
+class DelightReinforceLoss(GateSettings, ReinforceLoss):
+    r"""Delightful policy gradient (Osband, 2026): REINFORCE with a delight gate.
+
+    Each actor term is weighted by a detached gate of its *delight*:
+
+    .. math::
+
+        \ell_t = -\log \pi_\theta(a_t \mid s_t), \qquad
+        \chi_t = A_t \, \ell_t, \qquad
+        w_t = \sigma\!\left(\frac{\chi_t - \lambda}{\eta}\right),
+
+        \mathcal{L}_{\text{actor}} = -\frac{1}{B} \sum_t w_t \, A_t \log \pi_\theta(a_t \mid s_t),
+
+    so a rare action that did well (``chi >> 0``) keeps its full weight and a rare
+    action that did badly (``chi << 0``) is suppressed. ``A`` and ``w`` carry no
+    gradient. The critic term is :class:`~torchrl.objectives.ReinforceLoss`'s own.
+
+    Args:
+        actor_network: any policy that :class:`~torchrl.objectives.ReinforceLoss`
+            accepts (a ``ProbabilisticTensorDictSequential``), discrete or continuous.
+        critic_network: the state-value operator.
+
+    Keyword Args:
+        eta (float): gate temperature, finite and positive. Defaults to 1 (the paper's value).
+            It can be changed between updates: ``loss.eta = 0.5``.
+        gate (str): ``"sigmoid"`` (the paper), ``"hard"`` (``1[chi > threshold]``,
+            the ``eta -> 0`` limit) or ``"none"`` (the ungated baseline).
+        threshold (float): shift ``lambda`` of the gate. Defaults to 0.
+        surprisal_clip (float, optional): clip ``l`` to ``[-c, c]`` before use; for
+            continuous actions, whose density can exceed 1.
+        normalize_advantage (bool): standardise the advantage over the batch (masked
+            entries excluded) before it is gated and used, so that ``eta`` does not
+            depend on the reward scale. Not the paper's method. Defaults to ``False``.
+        **kwargs: passed to :class:`~torchrl.objectives.ReinforceLoss`
+            (``loss_critic_type``, ``reduction``, ``delay_value``, ``clip_value``, ...).
+
+    The output holds ``loss_actor`` and ``loss_value`` as ``ReinforceLoss`` does,
+    and detached diagnostics: ``gate_mean``, ``gate_kept_fraction`` (share of
+    terms with ``w > 1/2``), ``delight_mean``, ``surprisal_mean`` and ``entropy``
+    (mean policy entropy on the batch; NaN where the distribution has none).
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import TensorDictModule
+        >>> from torchrl.modules import OneHotCategorical, ProbabilisticActor, ValueOperator
+        >>> from torchrl_delight import DelightReinforceLoss
+        >>> n_obs, n_act, batch = 4, 2, 5
+        >>> actor = ProbabilisticActor(
+        ...     TensorDictModule(nn.Linear(n_obs, n_act), in_keys=["observation"], out_keys=["logits"]),
+        ...     in_keys=["logits"], distribution_class=OneHotCategorical, return_log_prob=True)
+        >>> critic = ValueOperator(nn.Linear(n_obs, 1), in_keys=["observation"])
+        >>> loss = DelightReinforceLoss(actor, critic, eta=1.0)
+        >>> data = TensorDict({
+        ...     "observation": torch.randn(batch, n_obs),
+        ...     "action": nn.functional.one_hot(torch.randint(n_act, (batch,)), n_act),
+        ...     "next": {
+        ...         "observation": torch.randn(batch, n_obs),
+        ...         "reward": torch.randn(batch, 1),
+        ...         "done": torch.zeros(batch, 1, dtype=torch.bool),
+        ...         "terminated": torch.zeros(batch, 1, dtype=torch.bool),
+        ...     },
+        ... }, [batch])
+        >>> out = loss(data)
+        >>> sorted(out.keys())
+        ['delight_mean', 'entropy', 'gate_kept_fraction', 'gate_mean', 'loss_actor', 'loss_value', 'surprisal_mean']
+        >>> (out["loss_actor"] + out["loss_value"]).backward()
+    """
+
+    @dataclass
+    class _AcceptedKeys(ReinforceLoss._AcceptedKeys):
+        """The tensordict keys this loss reads; set them with :meth:`set_keys`.
+
+        Same keys as :class:`~torchrl.objectives.ReinforceLoss`.
+        """
+
+    default_keys = _AcceptedKeys
+    # Declared here, not inherited: tensordict.nn turns a class-level out_keys list
+    # into a property only for the class being instantiated.
+    out_keys = ["loss_actor", "loss_value", *DIAGNOSTIC_KEYS]
+
+    def __init__(
+        self,
+        actor_network,
+        critic_network=None,
+        *,
+        eta: float = 1.0,
+        gate: str = "sigmoid",
+        threshold: float = 0.0,
+        surprisal_clip: float | None = None,
+        normalize_advantage: bool = False,
+        **kwargs,
+    ) -> None:
+        check_gate_arguments(eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip)
+        super().__init__(actor_network, critic_network, **kwargs)
+        self._init_gate(eta, gate, threshold)
+        self.surprisal_clip = surprisal_clip
+        self.normalize_advantage = bool(normalize_advantage)
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        advantage = self._advantage(tensordict).detach()
+        log_prob, entropy = self._log_prob_and_entropy(tensordict)
+        if log_prob.shape == advantage.shape[:-1]:
+            log_prob = log_prob.unsqueeze(-1)
+        mask = self._valid_mask(tensordict, like=log_prob)
+        if self.normalize_advantage:
+            advantage = standardize(advantage, mask)
+
+        ell = surprisal(log_prob.detach(), self.surprisal_clip)
+        chi = delight(advantage, ell)
+        weight = self.gate_weight(chi)
+        loss_actor = -weight * advantage * log_prob
+
+        loss_value, value_clip_fraction = self.loss_critic(tensordict)
+        losses = {"loss_actor": loss_actor, "loss_value": loss_value}
+        out = {name: self._reduce_loss(value, tensordict).squeeze(-1) for name, value in losses.items()}
+        if value_clip_fraction is not None:
+            out["value_clip_fraction"] = value_clip_fraction
+        out.update(gate_diagnostics(weight, chi, ell, mask))
+        out["entropy"] = _mean_entropy(entropy, mask)
+        return TensorDict(out, batch_size=[])
+
+    def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
+        # As in ReinforceLoss: an advantage already in the batch is reused.
+        advantage = tensordict.get(self.tensor_keys.advantage, None)
+        if advantage is None:
+            self.value_estimator(
+                tensordict,
+                params=self.critic_network_params.detach() if self.functional else None,
+                target_params=self.target_critic_network_params if self.functional else None,
+            )
+            advantage = tensordict.get(self.tensor_keys.advantage)
+        return advantage
+
+    def _log_prob_and_entropy(self, tensordict: TensorDictBase):
+        with (
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
+            if self.functional
+            else contextlib.nullcontext()
+        ):
+            dist = self.actor_network.get_dist(tensordict)
+        if isinstance(dist, CompositeDistribution):
+            action = tensordict
+        else:
+            action = _maybe_get_or_select(tensordict, self.tensor_keys.action)
+        log_prob = dist.log_prob(action)
+        if is_tensor_collection(log_prob):
+            log_prob = _sum_td_features(log_prob)
+        try:
+            entropy = dist.entropy()
+        except (NotImplementedError, AttributeError, TypeError):
+            entropy = None
+        if entropy is not None and is_tensor_collection(entropy):
+            entropy = _sum_td_features(entropy)
+        return log_prob, entropy
+
+    def _valid_mask(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor | None:
+        """The padding mask the loss reduction will apply, broadcast to ``like``."""
+        mask = None
+        for key in self._loss_mask_keys():
+            found = tensordict.get(key, default=None)
+            if found is not None:
+                found = self._expand_loss_mask(found, like)
+                mask = found if mask is None else mask & found
+        return mask
+
+
+def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None) -> torch.Tensor:
+    if entropy is None:
+        return torch.tensor(float("nan"))
+    entropy = entropy.detach()
+    if mask is not None:
+        while entropy.ndim < mask.ndim:
+            entropy = entropy.unsqueeze(-1)
+        mask = mask.expand_as(entropy) if mask.shape != entropy.shape else mask
+    return masked_mean(entropy, mask)
