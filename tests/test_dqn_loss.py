@@ -1,0 +1,212 @@
+import copy
+
+import pytest
+import torch
+from torch import nn
+from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer
+from torchrl.data import OneHot as OneHotSpec
+from torchrl.modules import QValueActor
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
+
+from helpers import N_ACT, N_OBS, params_of, q_actor, transitions
+from torchrl_delight import DelightDQNLoss
+
+GAMMA = 0.9
+
+
+def build(loss_class, network, **kwargs):
+    kwargs.setdefault("delay_value", True)
+    loss = loss_class(network, action_space="categorical", **kwargs)
+    loss.make_value_estimator(gamma=GAMMA)
+    return loss
+
+
+def perturb_target(loss):
+    with torch.no_grad():
+        for value in loss.target_value_network_params.values(True, True):
+            value.add_(0.1 * torch.randn_like(value))
+
+
+@pytest.mark.parametrize("double_dqn", [False, True])
+@pytest.mark.parametrize("delay_value", [False, True])
+def test_no_gate_reproduces_dqn_loss(double_dqn, delay_value):
+    if double_dqn and not delay_value:
+        pytest.skip("DQNLoss requires delay_value for double DQN")
+    network = q_actor()
+    vanilla = build(DQNLoss, copy.deepcopy(network), double_dqn=double_dqn, delay_value=delay_value)
+    gated = build(DelightDQNLoss, network, gate="none", double_dqn=double_dqn, delay_value=delay_value)
+    if delay_value:
+        perturb_target(vanilla)
+        gated.target_value_network_params.update(vanilla.target_value_network_params.clone())
+    batch = transitions(batch=32, one_hot=False)
+    batch_vanilla, batch_gated = batch.clone(), batch.clone()
+    out_vanilla, out_gated = vanilla(batch_vanilla), gated(batch_gated)
+    torch.testing.assert_close(out_gated["loss"], out_vanilla["loss"])
+    torch.testing.assert_close(batch_gated["td_error"], batch_vanilla["td_error"])
+    out_vanilla["loss"].backward()
+    out_gated["loss"].backward()
+    for a, b in zip(vanilla.parameters(), gated.parameters()):
+        torch.testing.assert_close(a.grad, b.grad)
+
+
+def hand_loss(loss, batch, eta, double_dqn):
+    """mean(sigmoid(|delta| * l / eta) * delta^2) with the networks called directly."""
+    online = loss.value_network.module[0].module
+    target = copy.deepcopy(online)
+    target.load_state_dict(
+        {k.replace("module.0.module.", ""): v for k, v in loss.target_value_network_params.flatten_keys(".").items()}
+    )
+    q = online(batch["observation"])
+    action = batch["action"]
+    q_taken = q.gather(-1, action.unsqueeze(-1)).squeeze(-1)
+    with torch.no_grad():
+        next_obs = batch["next", "observation"]
+        if double_dqn:
+            next_value = target(next_obs).gather(-1, online(next_obs).argmax(-1, keepdim=True)).squeeze(-1)
+        else:
+            next_value = target(next_obs).max(-1).values
+        not_terminal = (~batch["next", "terminated"].squeeze(-1)).float()
+        y = batch["next", "reward"].squeeze(-1) + GAMMA * not_terminal * next_value
+    delta = q_taken - y
+    ell = -torch.log_softmax(q.detach(), -1).gather(-1, action.unsqueeze(-1)).squeeze(-1)
+    weight = torch.sigmoid(delta.detach().abs() * ell / eta)
+    return (weight * delta.pow(2)).mean(), delta.detach()
+
+
+@pytest.mark.parametrize("double_dqn", [False, True])
+@pytest.mark.parametrize("path", ["plain", "tensordict"])
+def test_loss_matches_hand_computed_formula(double_dqn, path):
+    loss = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=double_dqn)
+    if path == "tensordict":
+        loss._plain_q = None  # force the general TensorDict route
+    perturb_target(loss)
+    batch = transitions(batch=32, one_hot=False)
+    expected, delta = hand_loss(loss, batch, eta=0.3, double_dqn=double_dqn)
+    out = loss(batch)
+    torch.testing.assert_close(out["loss"], expected)
+    torch.testing.assert_close(batch["td_error"].squeeze(-1), delta.pow(2))
+    params = list(loss.value_network_params.values(True, True))
+    got = torch.autograd.grad(out["loss"], params)
+    want = torch.autograd.grad(hand_loss(loss, batch, eta=0.3, double_dqn=double_dqn)[0], params)
+    for a, b in zip(got, want):
+        torch.testing.assert_close(a, b)
+
+
+def test_one_hot_actions_match_categorical():
+    network = q_actor()
+    categorical = build(DelightDQNLoss, network, double_dqn=True)
+    one_hot_net = QValueActor(network.module[0].module, in_keys=["observation"], spec=OneHotSpec(N_ACT))
+    one_hot = DelightDQNLoss(one_hot_net, double_dqn=True, delay_value=True, action_space="one-hot")
+    one_hot.make_value_estimator(gamma=GAMMA)
+    batch = transitions(batch=16, one_hot=False)
+    batch_one_hot = batch.clone()
+    batch_one_hot["action"] = nn.functional.one_hot(batch["action"], N_ACT)
+    torch.testing.assert_close(categorical(batch)["loss"], one_hot(batch_one_hot)["loss"])
+
+
+@pytest.mark.parametrize("updater", ["hard", "soft"])
+def test_target_updaters_reach_the_fast_path(updater):
+    loss = build(DelightDQNLoss, q_actor(), double_dqn=True)
+    general = build(DelightDQNLoss, q_actor(), double_dqn=True)
+    general.load_state_dict(loss.state_dict())
+    general._plain_q = None
+    update = HardUpdate(loss, value_network_update_interval=1) if updater == "hard" else SoftUpdate(loss, eps=0.5)
+    optimizer = torch.optim.SGD(loss.parameters(), lr=0.5)
+    batch = transitions(batch=16, one_hot=False)
+    loss(batch.clone())["loss"].backward()
+    optimizer.step()
+    update.step()
+    update.step()  # HardUpdate(interval=1) copies on its second call
+    general.load_state_dict(loss.state_dict())
+    torch.testing.assert_close(loss(batch.clone())["loss"], general(batch.clone())["loss"])
+    online = loss.value_network_params.flatten_keys(".")
+    target = loss.target_value_network_params.flatten_keys(".")
+    moved = [not torch.equal(online[k], target[k]) for k in online.keys()]
+    assert any(moved) == (updater == "soft")
+
+
+def test_prioritized_replay_step_updates_priorities_and_uses_importance_weights():
+    loss = build(DelightDQNLoss, q_actor(), double_dqn=True)
+    buffer = TensorDictPrioritizedReplayBuffer(
+        alpha=0.7, beta=0.5, storage=LazyTensorStorage(100), batch_size=32, priority_key="td_error"
+    )
+    buffer.extend(transitions(batch=100, one_hot=False))
+    before = buffer._sampler._sum_tree.query(0, 100)
+    sample = buffer.sample()
+    assert "priority_weight" in sample.keys()
+    out = loss(sample)
+    out["loss"].backward()
+    buffer.update_tensordict_priority(sample)
+    after = buffer._sampler._sum_tree.query(0, 100)
+    assert after != pytest.approx(before)
+
+    unweighted = sample.exclude("priority_weight")
+    per_sample = build(DelightDQNLoss, q_actor(), double_dqn=True, reduction="none")
+    per_sample.load_state_dict(loss.state_dict())
+    values = per_sample(unweighted)["loss"].detach()
+    weights = sample["priority_weight"]
+    torch.testing.assert_close(out["loss"].detach(), (values * weights).sum() / weights.sum())
+
+
+def test_td_lambda_estimator_is_supported():
+    vanilla = build(DQNLoss, q_actor(), double_dqn=True)
+    gated = build(DelightDQNLoss, copy.deepcopy(vanilla.value_network), gate="none", double_dqn=True)
+    gated.load_state_dict(vanilla.state_dict())
+    for loss in (vanilla, gated):
+        loss.make_value_estimator(ValueEstimators.TDLambda, gamma=GAMMA, lmbda=0.8)
+    batch = transitions(batch=12, one_hot=False)
+    torch.testing.assert_close(gated(batch.clone())["loss"], vanilla(batch.clone())["loss"])
+
+
+def test_plain_nn_module_is_accepted_like_dqn_loss():
+    loss = DelightDQNLoss(nn.Linear(N_OBS, N_ACT), action_space="categorical", delay_value=True)
+    loss.make_value_estimator(gamma=GAMMA)
+    out = loss(transitions(batch=8, one_hot=False))
+    assert torch.isfinite(out["loss"]) and 0 <= out["entropy"] <= torch.log(torch.tensor(float(N_ACT)))
+
+
+def test_extreme_inputs_give_finite_loss_and_gradients():
+    loss = build(DelightDQNLoss, q_actor(), eta=1e-6, double_dqn=True)
+    batch = transitions(batch=16, one_hot=False)
+    batch["next", "reward"] = torch.tensor([1e6, -1e6] * 8).unsqueeze(-1)
+    with torch.no_grad():
+        loss.value_network_params["module", "0", "module", "2", "bias"].copy_(torch.tensor([1e4, 0.0, 0.0]))
+    out = loss(batch)
+    assert all(torch.isfinite(value) for value in out.values())
+    out["loss"].backward()
+    assert all(torch.isfinite(p.grad).all() for p in loss.parameters())
+
+
+def test_gate_changes_loss_and_eta_is_settable():
+    loss = build(DelightDQNLoss, q_actor(), eta=1.0)
+    batch = transitions(batch=16, one_hot=False)
+    gated = loss(batch.clone())
+    loss.eta = 1e12
+    halved = loss(batch.clone())
+    loss.gate = "none"
+    vanilla = loss(batch.clone())
+    torch.testing.assert_close(halved["loss"], 0.5 * vanilla["loss"])
+    assert gated["gate_mean"] > 0.5 and vanilla["gate_mean"] == 1
+
+
+def test_optimizer_step_changes_parameters():
+    loss = build(DelightDQNLoss, q_actor())
+    before = params_of(loss)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    loss(transitions(batch=16, one_hot=False))["loss"].backward()
+    optimizer.step()
+    assert all(not torch.equal(a, b) for a, b in zip(before, params_of(loss)))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"eta": float("inf")}, "eta must be a finite positive number, got inf"),
+        ({"gate": "Sigmoid"}, "gate must be one of sigmoid, hard, none; got 'Sigmoid'"),
+        ({"threshold": "0"}, "threshold must be a finite number, got '0'"),
+    ],
+)
+def test_bad_construction_arguments(kwargs, message):
+    with pytest.raises(ValueError) as info:
+        DelightDQNLoss(q_actor(), action_space="categorical", **kwargs)
+    assert str(info.value) == message

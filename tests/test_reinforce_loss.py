@@ -1,0 +1,239 @@
+import copy
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.modules import ProbabilisticActor, TanhNormal
+from torchrl.objectives import ReinforceLoss
+from torchrl.objectives import ValueEstimators
+
+from helpers import N_ACT, critic, discrete_actor, params_of, transitions, with_advantage
+from torchrl_delight import DelightReinforceLoss
+
+
+def make_pair(**delight_kwargs):
+    actor, value = discrete_actor(), critic()
+    vanilla = ReinforceLoss(copy.deepcopy(actor), copy.deepcopy(value), **{
+        k: v for k, v in delight_kwargs.items() if k in ("reduction", "loss_critic_type")
+    })
+    gated = DelightReinforceLoss(actor, value, **delight_kwargs)
+    return gated, vanilla
+
+
+def log_prob_of(loss, batch):
+    with loss.actor_network_params.to_module(loss.actor_network):
+        return loss.actor_network.get_dist(batch).log_prob(batch["action"]).unsqueeze(-1)
+
+
+@pytest.mark.parametrize("reduction", ["mean", "sum", "none"])
+def test_no_gate_reproduces_reinforce_loss(reduction):
+    gated, vanilla = make_pair(gate="none", reduction=reduction)
+    batch = transitions(batch=12)
+    out_gated, out_vanilla = gated(batch.clone()), vanilla(batch.clone())
+    for key in ("loss_actor", "loss_value"):
+        torch.testing.assert_close(out_gated[key], out_vanilla[key])
+    (out_gated["loss_actor"].sum() + out_gated["loss_value"].sum()).backward()
+    (out_vanilla["loss_actor"].sum() + out_vanilla["loss_value"].sum()).backward()
+    for p_gated, p_vanilla in zip(gated.parameters(), vanilla.parameters()):
+        torch.testing.assert_close(p_gated.grad, p_vanilla.grad)
+
+
+def test_actor_gradient_matches_closed_form_with_detached_gate():
+    loss = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7)
+    batch = with_advantage(transitions(batch=10), scale=2.0)
+    loss(batch)["loss_actor"].backward()
+    actor_params = list(loss.actor_network_params.values(True, True))
+    autograd = [p.grad.clone() for p in actor_params]
+
+    log_prob = log_prob_of(loss, batch)
+    advantage = batch["advantage"]
+    with torch.no_grad():
+        weight = torch.sigmoid(advantage * (-log_prob) / 0.7)
+    by_hand = -(weight * advantage * log_prob).sum() / len(batch)
+    closed_form = torch.autograd.grad(by_hand, actor_params)
+    for a, b in zip(autograd, closed_form):
+        torch.testing.assert_close(a, b)
+
+    # A gate that is not detached gives a different gradient, so the check above can fail.
+    log_prob = log_prob_of(loss, batch)
+    undetached = -(torch.sigmoid(advantage * (-log_prob) / 0.7) * advantage * log_prob).sum() / len(batch)
+    leaky = torch.autograd.grad(undetached, actor_params)
+    assert any(not torch.allclose(a, b) for a, b in zip(autograd, leaky))
+
+
+def test_huge_eta_halves_vanilla_actor_loss_and_hard_gate_keeps_positive_delight():
+    batch = with_advantage(transitions(batch=20))
+    gated, vanilla = make_pair(eta=1e9)
+    torch.testing.assert_close(gated(batch.clone())["loss_actor"], 0.5 * vanilla(batch.clone())["loss_actor"])
+
+    hard = DelightReinforceLoss(gated.actor_network, critic(), gate="hard", reduction="none")
+    hard.actor_network_params = gated.actor_network_params
+    log_prob = log_prob_of(gated, batch).detach()
+    kept = (batch["advantage"] * -log_prob) > 0
+    assert 0 < kept.sum() < len(batch)
+    expected = torch.where(kept, -batch["advantage"] * log_prob, torch.zeros_like(log_prob)).squeeze(-1)
+    torch.testing.assert_close(hard(batch.clone())["loss_actor"].detach(), expected)
+
+
+def test_rare_failure_suppressed_and_rare_success_kept():
+    actor = discrete_actor()
+    with torch.no_grad():  # a policy that plays action 0 with probability ~0.9999
+        last = actor.module[0].module[-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([10.0, 0.0, 0.0]))
+    loss = DelightReinforceLoss(actor, critic(), eta=1.0, reduction="none")
+    batch = with_advantage(transitions(batch=4))
+    batch["action"] = nn.functional.one_hot(torch.tensor([1, 1, 0, 0]), N_ACT)
+    batch["advantage"] = torch.tensor([[-1.0], [1.0], [-1.0], [1.0]])
+    out = loss(batch)
+    log_prob = log_prob_of(loss, batch).detach()
+    weight = -out["loss_actor"].detach() / (batch["advantage"].squeeze(-1) * log_prob.squeeze(-1))
+    assert weight[0] < 1e-4  # rare failure: suppressed
+    assert weight[1] > 1 - 1e-4  # rare success: kept
+    torch.testing.assert_close(weight[2:], torch.full((2,), 0.5), atol=1e-3, rtol=0)  # common action: ~1/2
+
+
+def test_padded_batch_matches_unpadded_one():
+    loss = DelightReinforceLoss(discrete_actor(), critic(), eta=0.5, normalize_advantage=True)
+    batch = with_advantage(transitions(batch=6))
+    padded = torch.cat([batch, with_advantage(transitions(batch=4))], 0)
+    padded["advantage"][6:] = 1e6  # garbage where the mask is off
+    padded["collector", "mask"] = torch.arange(10) < 6
+    short, long = loss(batch.clone()), loss(padded)
+    for key in ("loss_actor", "loss_value", "gate_mean", "delight_mean", "surprisal_mean", "entropy"):
+        torch.testing.assert_close(short[key], long[key], msg=key)
+
+
+def test_set_keys_reads_custom_keys():
+    actor = discrete_actor()
+    loss = DelightReinforceLoss(actor, critic(), gate="none")
+    loss.set_keys(advantage="my_advantage", action="act", value_target="my_target")
+    batch = with_advantage(transitions(batch=8))
+    custom = batch.clone()
+    custom.rename_key_("advantage", "my_advantage")
+    custom.rename_key_("action", "act")
+    custom.rename_key_("value_target", "my_target")
+    plain = DelightReinforceLoss(actor, critic(), gate="none")
+    plain.critic_network_params = loss.critic_network_params
+    torch.testing.assert_close(loss(custom)["loss_actor"], plain(batch)["loss_actor"])
+    assert "act" in loss.in_keys
+
+
+def test_td1_on_whole_episodes_gives_monte_carlo_returns_minus_baseline():
+    gamma = 0.9
+    loss = DelightReinforceLoss(discrete_actor(), critic())
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=gamma)
+    batch = transitions(batch=8, terminal_every=4)  # two complete episodes of 4 steps
+    loss(batch)
+    reward = batch["next", "reward"].squeeze(-1)
+    returns = torch.zeros(8)
+    for start in (0, 4):
+        running = 0.0
+        for t in reversed(range(start, start + 4)):
+            running = reward[t] + gamma * running
+            returns[t] = running
+    with loss.critic_network_params.to_module(loss.critic_network):
+        baseline = loss.critic_network(batch.clone())["state_value"].squeeze(-1)
+    torch.testing.assert_close(batch["value_target"].squeeze(-1), returns)
+    torch.testing.assert_close(batch["advantage"].squeeze(-1), returns - baseline.detach())
+
+
+def test_eta_can_change_between_updates():
+    loss = DelightReinforceLoss(discrete_actor(), critic(), eta=1.0)
+    batch = with_advantage(transitions(batch=16))
+    before = loss(batch.clone())["gate_mean"]
+    loss.eta = 1e9
+    torch.testing.assert_close(loss(batch.clone())["gate_mean"], torch.tensor(0.5))
+    assert not torch.isclose(before, torch.tensor(0.5))
+    with pytest.raises(ValueError, match="eta must be a finite positive number, got -2"):
+        loss.eta = -2
+    assert loss.eta == 1e9
+
+
+def test_normalize_advantage_makes_gate_independent_of_reward_scale():
+    loss = DelightReinforceLoss(discrete_actor(), critic(), normalize_advantage=True)
+    batch = with_advantage(transitions(batch=16))
+    scaled = batch.clone()
+    scaled["advantage"] = batch["advantage"] * 1000 + 50
+    torch.testing.assert_close(loss(batch.clone())["gate_mean"], loss(scaled)["gate_mean"])
+    raw = DelightReinforceLoss(discrete_actor(), critic())
+    assert not torch.isclose(raw(batch.clone())["gate_mean"], raw(scaled)["gate_mean"])
+
+
+def test_extreme_inputs_give_finite_losses_and_gradients():
+    loss = DelightReinforceLoss(discrete_actor(), critic(), eta=1e-3)
+    batch = with_advantage(transitions(batch=8))
+    batch["advantage"] = torch.tensor([1e6, -1e6] * 4).unsqueeze(-1)
+    with torch.no_grad():  # log-probs around -1e4 for the unchosen actions
+        loss.actor_network_params["module", "0", "module", "2", "weight"].mul_(0)
+        loss.actor_network_params["module", "0", "module", "2", "bias"].copy_(torch.tensor([1e4, 0.0, 0.0]))
+    batch["action"] = nn.functional.one_hot(torch.tensor([1, 2] * 4), N_ACT)
+    out = loss(batch)
+    assert log_prob_of(loss, batch).min() < -9e3
+    total = out["loss_actor"] + out["loss_value"]
+    assert torch.isfinite(total)
+    total.backward()
+    assert all(torch.isfinite(p.grad).all() for p in loss.parameters() if p.grad is not None)
+    assert all(torch.isfinite(v) for k, v in out.items() if k != "entropy")
+
+
+def continuous_actor(n_obs=4, n_act=2):
+    net = nn.Sequential(nn.Linear(n_obs, 2 * n_act), NormalParamExtractor())
+    return ProbabilisticActor(
+        TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        distribution_class=TanhNormal,
+        return_log_prob=True,
+    )
+
+
+def test_continuous_actions_with_surprisal_clip():
+    loss = DelightReinforceLoss(continuous_actor(), critic(), surprisal_clip=1.0)
+    batch = with_advantage(transitions(batch=8))
+    batch["action"] = torch.rand(8, 2) * 1.8 - 0.9
+    out = loss(batch)
+    assert -1.0 <= out["surprisal_mean"] <= 1.0
+    (out["loss_actor"] + out["loss_value"]).backward()
+    assert torch.isfinite(out["loss_actor"])
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"eta": 0.0}, "eta must be a finite positive number, got 0.0"),
+        ({"gate": "relu"}, "gate must be one of sigmoid, hard, none; got 'relu'"),
+        ({"threshold": float("nan")}, "threshold must be a finite number, got nan"),
+        ({"surprisal_clip": -1.0}, "surprisal_clip must be None or a finite positive number, got -1.0"),
+    ],
+)
+def test_bad_construction_arguments(kwargs, message):
+    with pytest.raises(ValueError) as info:
+        DelightReinforceLoss(discrete_actor(), critic(), **kwargs)
+    assert str(info.value) == message
+
+
+def test_optimizer_step_changes_parameters():
+    loss = DelightReinforceLoss(discrete_actor(), critic())
+    before = params_of(loss)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    out = loss(transitions(batch=8))
+    (out["loss_actor"] + out["loss_value"]).backward()
+    optimizer.step()
+    assert all(not torch.equal(a, b) for a, b in zip(before, params_of(loss)))
+
+
+def test_called_with_plain_tensors_returns_out_keys_in_order():
+    loss = DelightReinforceLoss(discrete_actor(), critic())
+    batch = transitions(batch=4)
+    result = loss(
+        observation=batch["observation"],
+        action=batch["action"],
+        next_observation=batch["next", "observation"],
+        next_reward=batch["next", "reward"],
+        next_done=batch["next", "done"],
+        next_terminated=batch["next", "terminated"],
+    )
+    assert len(result) == len(loss.out_keys) == 7
+    assert isinstance(loss(batch), TensorDict)
