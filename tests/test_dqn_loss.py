@@ -27,11 +27,8 @@ def perturb_target(loss):
             value.add_(0.1 * torch.randn_like(value))
 
 
-@pytest.mark.parametrize("double_dqn", [False, True])
-@pytest.mark.parametrize("delay_value", [False, True])
+@pytest.mark.parametrize("double_dqn, delay_value", [(False, False), (False, True), (True, True)])
 def test_no_gate_reproduces_dqn_loss(double_dqn, delay_value):
-    if double_dqn and not delay_value:
-        pytest.skip("DQNLoss requires delay_value for double DQN")
     network = q_actor()
     vanilla = build(DQNLoss, copy.deepcopy(network), double_dqn=double_dqn, delay_value=delay_value)
     gated = build(DelightDQNLoss, network, gate="none", double_dqn=double_dqn, delay_value=delay_value)

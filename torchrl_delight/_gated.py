@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrl_delight.gate import check_gate_arguments, delight_gate
+from torchrl_delight.gate import apply_gate, check_gate_arguments
 
 DIAGNOSTIC_KEYS = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy"]
 
@@ -49,4 +49,4 @@ class GateSettings:
 
     def gate_weight(self, chi: torch.Tensor) -> torch.Tensor:
         """The detached gate for delight ``chi`` under this loss's settings."""
-        return delight_gate(chi, eta=self._eta, kind=self._gate, threshold=self._threshold)
+        return apply_gate(chi, self._eta, self._gate, self._threshold)

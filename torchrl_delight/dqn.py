@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
+from copy import deepcopy
 from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, dispatch
 from torch import nn
-from torch.func import functional_call
 from torchrl.envs.utils import step_mdp
 from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.utils import distance_loss
 
 from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings
-from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, masked_mean, surprisal
+from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 
 class DelightDQNLoss(GateSettings, DQNLoss):
@@ -119,30 +119,30 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
         action_values, next_value = self._q_values(tensordict)
-        action = tensordict.get(self.tensor_keys.action)
-        chosen = _select_action(action_values, action, self.action_space)
+        pick = _action_picker(tensordict.get(self.tensor_keys.action), self.action_space, action_values)
+        chosen = pick(action_values)
         target = self.value_estimator.value_estimate(
             tensordict,
             target_params=self.target_value_network_params,
             next_value=next_value,
         ).squeeze(-1)
-        td_error = (chosen - target).detach()
-        tensordict.set(self.tensor_keys.priority, td_error.pow(2).unsqueeze(-1), inplace=True)
+        per_sample = distance_loss(chosen, target, self.loss_function)
 
-        log_softmax = torch.log_softmax(action_values.detach(), dim=-1)
-        ell = surprisal(_select_action(log_softmax, action, self.action_space))
-        chi = delight(td_error.abs(), ell)
-        weight = self.gate_weight(chi)
-        per_sample = weight * distance_loss(chosen, target, self.loss_function)
+        with torch.no_grad():
+            td_error = chosen - target
+            tensordict.set(self.tensor_keys.priority, (td_error * td_error).unsqueeze(-1), inplace=True)
+            log_softmax = torch.log_softmax(action_values, dim=-1)
+            ell = surprisal(pick(log_softmax))
+            td_error_abs = td_error.abs()
+            chi = delight(td_error_abs, ell)
+            weight = self.gate_weight(chi)
+            entropy = -(log_softmax.exp() * log_softmax).sum(-1)
+            out = gate_diagnostics(weight, chi, ell, entropy=entropy, td_error_abs_mean=td_error_abs)
 
         importance = None
         if self.use_prioritized_weights in (True, "auto"):
             importance = tensordict.get(self.tensor_keys.priority_weight, None)
-        out = {"loss": self._reduce_loss(per_sample, tensordict=tensordict, weights=importance)}
-        out.update(gate_diagnostics(weight, chi, ell))
-        probs = log_softmax.exp()
-        out["entropy"] = -(probs * log_softmax).sum(-1).mean()
-        out["td_error_abs_mean"] = masked_mean(td_error.abs())
+        out["loss"] = self._reduce_loss(weight * per_sample, tensordict=tensordict, weights=importance)
         return TensorDict(out, batch_size=[])
 
     def _q_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
@@ -157,18 +157,58 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         return action_values, next_value
 
     def _forward_plain(self, tensordict):
-        module, in_key, target_prefix = self._plain_q
+        module, in_key, _ = self._plain_q
         action_values = module(tensordict.get(in_key))
         next_obs = tensordict.get(("next", in_key))
         with torch.no_grad():
             next_online = module(next_obs) if self.double_dqn or not self.delay_value else None
             if not self.delay_value:
                 return action_values, next_online, next_online
-            # Read on every call (cheap): target updaters and load_state_dict write in place,
-            # but .to(device) may replace the tensors.
-            target = dict(self.target_value_network_params.get(target_prefix).flatten_keys(".").items())
-            next_target = functional_call(module, target, (next_obs,))
+            next_target = self._target_module()(next_obs)
         return action_values, next_target, next_online
+
+    def _target_module(self) -> nn.Module:
+        """A copy of the Q-network whose weights *are* the target parameters.
+
+        Target updaters and ``load_state_dict`` write those tensors in place, so the
+        copy follows them; moving the loss (``.to``, ``.double``, ...) or loading a
+        state dict drops it, to be rebuilt on the next call. Swapping parameters in and
+        out on every call, as ``DQNLoss`` does, costs more than the forward itself.
+        """
+        cached = self.__dict__.get("_target_copy")
+        if cached is not None:
+            return cached
+        module, _, prefix = self._plain_q
+        copy = deepcopy(module)
+        for name, tensor in self.target_value_network_params.get(prefix).flatten_keys(".").items():
+            owner_name, _, attr = name.rpartition(".")
+            owner = copy.get_submodule(owner_name)
+            store = owner._parameters if attr in owner._parameters else owner._buffers
+            store[attr] = tensor  # a plain (detached) tensor, bypassing Parameter checks
+        # Kept out of the module tree: not a submodule, not in state_dict or parameters().
+        self.__dict__["_target_copy"] = copy
+        return copy
+        target = self.target_value_network_params.get(prefix)
+        copy = deepcopy(module)
+        for name, tensor in target.flatten_keys(".").items():
+            owner_name, _, attr = name.rpartition(".")
+            owner = copy.get_submodule(owner_name)
+            store = owner._parameters if attr in owner._parameters else owner._buffers
+            store[attr] = tensor  # a plain (detached) tensor, bypassing Parameter checks
+        first = next(iter(target.keys(True, True)))
+        probe_key = prefix + (first if isinstance(first, tuple) else (first,))
+        cached = (copy, probe_key, self.target_value_network_params.get(probe_key))
+        # Kept out of the module tree: not a submodule, not in state_dict or parameters().
+        self.__dict__["_target_copy"] = cached
+        return copy
+
+    def _apply(self, *args, **kwargs):
+        self.__dict__.pop("_target_copy", None)
+        return super()._apply(*args, **kwargs)
+
+    def load_state_dict(self, *args, **kwargs):
+        self.__dict__.pop("_target_copy", None)
+        return super().load_state_dict(*args, **kwargs)
 
     def _forward_tensordict(self, tensordict):
         action_value_key = self.tensor_keys.action_value
@@ -186,13 +226,13 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         return action_values, next_target, next_online
 
 
-def _select_action(values: torch.Tensor, action: torch.Tensor, action_space: str) -> torch.Tensor:
-    """``values[..., a]`` for categorical (index) or one-hot actions."""
+def _action_picker(action: torch.Tensor, action_space: str, values_like: torch.Tensor):
+    """A function returning ``values[..., a]``, for categorical (index) or one-hot actions."""
     if action_space == "categorical":
-        if action.ndim != values.ndim:
-            action = action.unsqueeze(-1)
-        return values.gather(-1, action).squeeze(-1)
-    return (values * action.to(values.dtype)).sum(-1)
+        index = action if action.ndim == values_like.ndim else action.unsqueeze(-1)
+        return lambda values: values.gather(-1, index).squeeze(-1)
+    one_hot = action.to(values_like.dtype)
+    return lambda values: (values * one_hot).sum(-1)
 
 
 def _find_plain_q_network(value_network) -> tuple[nn.Module, str, tuple] | None:

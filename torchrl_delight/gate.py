@@ -69,13 +69,18 @@ def delight_gate(
         finite ``chi`` (``sigmoid`` saturates instead of overflowing).
     """
     check_gate_arguments(eta=eta, gate=kind, threshold=threshold)
+    return apply_gate(chi, eta, kind, threshold)
+
+
+def apply_gate(chi: torch.Tensor, eta: float, kind: str, threshold: float) -> torch.Tensor:
+    """:func:`delight_gate` without the argument checks, for arguments checked once up front."""
     chi = chi.detach()
     if kind == "none":
         return torch.ones_like(chi)
     if kind == "hard":
         return (chi > threshold).to(chi.dtype)
     # torch.sigmoid maps +-inf to 1/0, so an overflowing ratio stays finite.
-    return torch.sigmoid((chi - threshold) / eta)
+    return torch.sigmoid((chi - threshold) / eta if threshold else chi / eta)
 
 
 def masked_mean(value: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
@@ -101,15 +106,21 @@ def gate_diagnostics(
     chi: torch.Tensor,
     surprisal: torch.Tensor,
     mask: torch.Tensor | None = None,
+    **extra: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
-    """Detached batch statistics of a gated update, for logging beside the losses."""
-    chi, surprisal = chi.detach(), surprisal.detach()
-    return {
-        "gate_mean": masked_mean(weight, mask),
-        "gate_kept_fraction": masked_mean((weight > 0.5).to(weight.dtype), mask),
-        "delight_mean": masked_mean(chi, mask),
-        "surprisal_mean": masked_mean(surprisal, mask),
-    }
+    """Detached batch means of a gated update, for logging beside the losses.
+
+    ``extra`` per-sample tensors (shaped like ``weight``) are averaged the same way,
+    under their own names, in the same single reduction.
+    """
+    names = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", *extra]
+    columns = torch.stack([weight, (weight > 0.5).to(weight.dtype), chi, surprisal, *extra.values()]).detach()
+    if mask is None:
+        means = columns.flatten(1).mean(-1)
+    else:
+        columns = torch.where(mask, columns, torch.zeros_like(columns))
+        means = columns.flatten(1).sum(-1) / mask.sum().clamp_min(1)
+    return dict(zip(names, means.unbind()))
 
 
 def check_gate_arguments(
