@@ -1,0 +1,38 @@
+# python train.py [env=...] [method=...] [seed=...] [eta=...] [episodes=...]
+defaults:
+  - env: cartpole
+  - method: dpg
+  - _self_
+
+seed: 0
+eta: 1.0                 # gate temperature (the study fixes 1.0)
+episodes: null           # null: the task's own budget (the study's Table 2)
+episodes_per_batch: 1    # policy-gradient methods: complete episodes per update, stepped side by side
+collector: fast          # fast: plain Gymnasium stepping, TorchRL batches | torchrl: TorchRL's Collector + GymEnv
+device: cpu
+threads: 1               # torch threads per run; one is fastest for these small networks
+optim:
+  fused: true            # fused Adam: one kernel per step for all parameters
+buffer:                  # DQN methods only
+  size: 10000
+  batch_size: 64
+  prioritized: false
+  alpha: 0.6
+  beta: 0.4
+logger: csv              # csv: metrics.csv only | tensorboard: metrics.csv plus TensorBoard events
+progress: true           # a bar on a terminal, plain lines otherwise
+checkpoint_every: 100    # episodes; 0 disables checkpoints
+resume: false            # false: new run | true: continue the run in this directory | auto: finish it if needed
+
+hydra:
+  run:
+    dir: outputs/${env.name}/${method.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:job.override_dirname}
+  job:
+    config:
+      override_dirname:
+        # Options that do not change what a run computes stay out of its directory name,
+        # so a sweep rerun with resume=auto finds its runs again.
+        exclude_keys: [resume, progress, threads, logger, checkpoint_every, hydra.launcher.n_jobs]

@@ -1,0 +1,9 @@
+# Acrobot-v1, the study's Table 2.
+name: acrobot
+id: Acrobot-v1
+episodes: 1500
+gamma: 0.99
+hidden: 128
+lr_policy: 1.0e-3
+lr_value: 1.0e-3
+reward_shaping: none

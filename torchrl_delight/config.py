@@ -1,0 +1,134 @@
+"""Checks of a composed training config: one line naming the key, the bad value and what is allowed."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from numbers import Integral, Real
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from torchrl_delight.envs import REWARD_SHAPINGS, describe
+from torchrl_delight.gate import GATE_KINDS
+from torchrl_delight.runlog import CHECKPOINT_FILE, METRICS_FILE, read_summary
+
+FAMILIES = ("pg", "dqn")
+RESUME_MODES = (False, True, "auto")
+SHAPED_ENV_IDS = ("MountainCar-v0",)
+
+
+class ConfigError(ValueError):
+    """A config value that train.py refuses, with a one-line message."""
+
+
+def _number(value) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool)
+
+
+def _positive(key: str, value, integer: bool = False) -> None:
+    kind = Integral if integer else Real
+    if not (isinstance(value, kind) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+        what = "a positive integer" if integer else "a finite positive number"
+        raise ConfigError(f"{key}={value!r} is not allowed: must be {what}")
+
+
+def _choice(key: str, value, allowed) -> None:
+    if value not in allowed:
+        names = ", ".join(str(a).lower() if isinstance(a, bool) else str(a) for a in allowed)
+        raise ConfigError(f"{key}={value!r} is not allowed: choose one of {names}")
+
+
+@lru_cache(maxsize=None)
+def _task(env_id: str) -> dict:
+    try:
+        return describe(env_id)
+    except Exception as error:  # gymnasium raises several kinds for unknown or broken ids
+        raise ConfigError(f"env.id={env_id!r} is not a Gymnasium environment this install can make ({type(error).__name__})") from None
+
+
+def validate(cfg: DictConfig) -> None:
+    """Raise :class:`ConfigError` for the first value of ``cfg`` that training would reject."""
+    _positive("eta", cfg.eta)
+    if cfg.episodes is not None:
+        _positive("episodes", cfg.episodes, integer=True)
+    if not isinstance(cfg.seed, Integral) or isinstance(cfg.seed, bool) or cfg.seed < 0:
+        raise ConfigError(f"seed={cfg.seed!r} is not allowed: must be a non-negative integer")
+    _positive("episodes_per_batch", cfg.episodes_per_batch, integer=True)
+    _positive("threads", cfg.threads, integer=True)
+    _choice("collector", cfg.collector, ("fast", "torchrl"))
+    _choice("device", cfg.device, ("cpu",))
+    _choice("logger", cfg.logger, ("csv", "tensorboard"))
+    _choice("resume", cfg.resume, RESUME_MODES)
+    _choice("progress", cfg.progress, (True, False))
+    if not isinstance(cfg.checkpoint_every, Integral) or isinstance(cfg.checkpoint_every, bool) or cfg.checkpoint_every < 0:
+        raise ConfigError(f"checkpoint_every={cfg.checkpoint_every!r} is not allowed: must be an integer >= 0")
+
+    env = cfg.env
+    _positive("env.episodes", env.episodes, integer=True)
+    _positive("env.hidden", env.hidden, integer=True)
+    _positive("env.lr_policy", env.lr_policy)
+    _positive("env.lr_value", env.lr_value)
+    if not (_number(env.gamma) and 0 <= env.gamma <= 1):
+        raise ConfigError(f"env.gamma={env.gamma!r} is not allowed: must be a number in [0, 1]")
+    _choice("env.reward_shaping", env.reward_shaping, REWARD_SHAPINGS)
+    if env.reward_shaping != "none" and env.id not in SHAPED_ENV_IDS:
+        raise ConfigError(
+            f"env.reward_shaping={env.reward_shaping!r} is not allowed for env.id={env.id!r}: "
+            f"shaping applies to {', '.join(SHAPED_ENV_IDS)} only; use none"
+        )
+
+    method = cfg.method
+    _choice("method.family", method.family, FAMILIES)
+    _choice("method.gate", method.gate, GATE_KINDS)
+    if not (_number(method.threshold) and math.isfinite(method.threshold)):
+        raise ConfigError(f"method.threshold={method.threshold!r} is not allowed: must be a finite number")
+    if method.family == "pg":
+        _choice("method.normalize_advantage", method.normalize_advantage, (True, False))
+        if method.surprisal_clip is not None:
+            _positive("method.surprisal_clip", method.surprisal_clip)
+        _choice("method.loss_critic_type", method.loss_critic_type, ("l1", "l2", "smooth_l1"))
+    else:
+        _choice("method.loss_function", method.loss_function, ("l1", "l2", "smooth_l1"))
+        _positive("method.target_update_episodes", method.target_update_episodes, integer=True)
+        if not isinstance(method.learning_starts, Integral) or method.learning_starts < 0:
+            raise ConfigError(f"method.learning_starts={method.learning_starts!r} is not allowed: must be an integer >= 0")
+        eps = method.epsilon
+        for key in ("start", "end", "decay"):
+            if not (_number(eps[key]) and 0 <= eps[key] <= 1):
+                raise ConfigError(f"method.epsilon.{key}={eps[key]!r} is not allowed: must be a number in [0, 1]")
+        _positive("buffer.size", cfg.buffer.size, integer=True)
+        _positive("buffer.batch_size", cfg.buffer.batch_size, integer=True)
+        _choice("buffer.prioritized", cfg.buffer.prioritized, (True, False))
+        for key in ("alpha", "beta"):
+            if not (_number(cfg.buffer[key]) and 0 <= cfg.buffer[key] <= 1):
+                raise ConfigError(f"buffer.{key}={cfg.buffer[key]!r} is not allowed: must be a number in [0, 1]")
+
+    task = _task(env.id)
+    if task["n_actions"] is None:
+        raise ConfigError(
+            f"method={method.name} is not allowed on env.id={env.id!r}: its actions are not discrete "
+            "(train.py's agents need a Discrete action space)"
+        )
+
+
+def check_run_dir(run_dir: Path, resume) -> str:
+    """What to do in ``run_dir``: ``"new"``, ``"resume"`` or ``"skip"`` (finished); raises if not allowed."""
+    run_dir = Path(run_dir)
+    finished = read_summary(run_dir) is not None
+    has_checkpoint = (run_dir / CHECKPOINT_FILE).exists()
+    has_run = finished or has_checkpoint or (run_dir / METRICS_FILE).exists()
+    if resume is True:
+        if not has_checkpoint:
+            raise ConfigError(f"resume=true is not allowed: {run_dir} holds no run to resume (no {CHECKPOINT_FILE})")
+        return "resume"
+    if resume == "auto":
+        if finished:
+            return "skip"
+        return "resume" if has_checkpoint else "new"
+    if has_run:
+        raise ConfigError(
+            f"resume=false is not allowed: {run_dir} already holds a run; pass resume=true or resume=auto, "
+            "or choose another hydra.run.dir"
+        )
+    return "new"

@@ -1,0 +1,182 @@
+"""What a run leaves behind: metrics.csv (one row per episode, flushed as it goes),
+summary.json, atomic checkpoints, optional TensorBoard events, and progress output."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import random
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import torch
+
+METRICS_FILE, SUMMARY_FILE, CHECKPOINT_FILE = "metrics.csv", "summary.json", "checkpoint.pt"
+WINDOW = 50  # the study's mean_50
+
+# Columns every run writes, in this order; a method's extra columns follow.
+BASE_COLUMNS = [
+    "episode", "env_steps", "return", "shaped_return", "length", "mean50_return", "mean50_length",
+    "gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy",
+]
+SUMMARY_KEYS = [
+    "env", "method", "eta", "seed", "episodes", "env_steps", "wall_seconds", "final_mean50_return",
+    "final_mean50_length", "config",
+]
+
+
+def atomic_write_bytes(path: Path, write) -> None:
+    """Write through a temporary file in the same directory, then rename over ``path``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as handle:
+        write(handle)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, lambda handle: handle.write(text.encode()))
+
+
+class MetricsLog:
+    """``metrics.csv``: appended and flushed one episode at a time, with running mean50s."""
+
+    def __init__(self, run_dir: Path, columns: list[str], resume_from_episode: int | None = None, tensorboard=None):
+        self.path = Path(run_dir) / METRICS_FILE
+        self.columns = columns
+        self.tensorboard = tensorboard
+        self._returns: deque = deque(maxlen=WINDOW)
+        self._lengths: deque = deque(maxlen=WINDOW)
+        if resume_from_episode is None:
+            self._file = open(self.path, "w", newline="")
+            self._writer = csv.DictWriter(self._file, fieldnames=columns)
+            self._writer.writeheader()
+        else:
+            rows = read_metrics(self.path)[:resume_from_episode]
+            # Episodes logged after the checkpoint are dropped: the resumed run redoes them.
+            atomic_write_text(self.path, _csv_text(columns, rows))
+            for row in rows:
+                self._returns.append(float(row["return"]))
+                self._lengths.append(float(row["length"]))
+            self._file = open(self.path, "a", newline="")
+            self._writer = csv.DictWriter(self._file, fieldnames=columns)
+        self._file.flush()
+
+    @property
+    def mean50_return(self) -> float:
+        return float(np.mean(self._returns)) if self._returns else math.nan
+
+    @property
+    def mean50_length(self) -> float:
+        return float(np.mean(self._lengths)) if self._lengths else math.nan
+
+    def log(self, row: dict) -> dict:
+        self._returns.append(row["return"])
+        self._lengths.append(row["length"])
+        row = {**row, "mean50_return": self.mean50_return, "mean50_length": self.mean50_length}
+        self._writer.writerow({key: _format(row.get(key, math.nan)) for key in self.columns})
+        self._file.flush()
+        if self.tensorboard is not None:
+            for key in self.columns:
+                value = row.get(key)
+                if key not in ("episode",) and isinstance(value, (int, float)) and math.isfinite(value):
+                    self.tensorboard.log_scalar(key, value, step=row["episode"])
+        return row
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def _format(value):
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else str(value))
+    return value
+
+
+def _csv_text(columns: list[str], rows: list[dict]) -> str:
+    import io
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\r\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def read_metrics(path: Path) -> list[dict]:
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def write_summary(run_dir: Path, summary: dict) -> None:
+    atomic_write_text(Path(run_dir) / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=False) + "\n")
+
+
+def read_summary(run_dir: Path) -> dict | None:
+    """The run's summary if it is complete (every key present), else None."""
+    path = Path(run_dir) / SUMMARY_FILE
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if all(key in summary for key in SUMMARY_KEYS) else None
+
+
+def rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def save_checkpoint(run_dir: Path, state: dict) -> None:
+    atomic_write_bytes(Path(run_dir) / CHECKPOINT_FILE, lambda handle: torch.save(state, handle))
+
+
+def load_checkpoint(run_dir: Path) -> dict | None:
+    path = Path(run_dir) / CHECKPOINT_FILE
+    if not path.exists():
+        return None
+    return torch.load(path, weights_only=False)
+
+
+class Progress:
+    """A tqdm bar on a terminal; otherwise a plain line every ``every`` episodes."""
+
+    def __init__(self, total: int, initial: int = 0, enabled: bool = True, label: str = ""):
+        self.total, self.label = total, label
+        self.every = max(1, total // 20)
+        self._start, self._steps = time.perf_counter(), 0
+        self._bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, initial=initial, desc=label, unit="ep", dynamic_ncols=True)
+        self.enabled = enabled
+
+    def update(self, row: dict, steps: int) -> None:
+        self._steps += steps
+        rate = self._steps / max(time.perf_counter() - self._start, 1e-9)
+        if self._bar is not None:
+            self._bar.update(1)
+            self._bar.set_postfix(mean50=f"{row['mean50_return']:.1f}", steps_s=f"{rate:.0f}", refresh=False)
+        elif self.enabled and (row["episode"] % self.every == 0 or row["episode"] == self.total):
+            print(
+                f"{self.label} episode {row['episode']}/{self.total} mean50_return={row['mean50_return']:.2f} "
+                f"mean50_length={row['mean50_length']:.1f} steps/s={rate:.0f}",
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()

@@ -1,0 +1,100 @@
+"""DQN with or without the delight gate (the study's Delightful DQN and its vanilla twin)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig
+from torchrl.objectives import HardUpdate
+
+from torchrl_delight.collectors import EpsilonGreedy, FastTransitionRunner, TorchRLTransitionRunner
+from torchrl_delight.envs import describe
+from torchrl_delight.models import make_q_network, q_module
+from torchrl_delight.replay import make_buffer
+from torchrl_delight.training import RunBook, columns_for, make_adam, make_dqn_loss, restore, seed_everything
+
+LOSS_COLUMNS = ["loss", "td_error_abs_mean", "epsilon", "updates"]
+AVERAGED = ["loss", "gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy", "td_error_abs_mean"]
+
+
+def epsilon_at(schedule: DictConfig, episode: int) -> float:
+    """Per-episode exponential decay: ``max(end, start * decay ** episode)``."""
+    return max(schedule.end, schedule.start * schedule.decay**episode)
+
+
+def make_runner(cfg: DictConfig, policy: EpsilonGreedy):
+    if cfg.collector == "torchrl":
+        return TorchRLTransitionRunner(cfg.env.id, policy, cfg.env.reward_shaping, cfg.seed)
+    return FastTransitionRunner(cfg.env.id, cfg.env.reward_shaping, cfg.seed)
+
+
+class Learner:
+    """One gradient step per env step once the buffer holds ``learning_starts`` transitions."""
+
+    def __init__(self, loss, optimizer, buffer, batch_size: int, learning_starts: int):
+        self.loss, self.optimizer, self.buffer = loss, optimizer, buffer
+        self.batch_size, self.learning_starts = batch_size, learning_starts
+        self.reset_episode()
+
+    def reset_episode(self) -> None:
+        self._sums, self.updates = torch.zeros(len(AVERAGED)), 0
+
+    def step(self) -> None:
+        if len(self.buffer) < self.learning_starts:
+            return
+        batch = self.buffer.sample(self.batch_size)
+        out = self.loss(batch)
+        self.optimizer.zero_grad()
+        out["loss"].backward()
+        self.optimizer.step()
+        self.buffer.update_priority(batch)
+        self._sums += torch.stack([out[key] for key in AVERAGED]).detach()
+        self.updates += 1
+
+    def episode_means(self) -> dict:
+        means = (self._sums / max(self.updates, 1)).tolist() if self.updates else [float("nan")] * len(AVERAGED)
+        return {**dict(zip(AVERAGED, means)), "updates": self.updates}
+
+
+def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
+    seed_everything(cfg.seed, cfg.threads)
+    task = describe(cfg.env.id)
+    method = cfg.method
+    q_network = make_q_network(task["observation_size"], task["n_actions"], cfg.env.hidden)
+    loss = make_dqn_loss(cfg, q_network)
+    optimizer = make_adam([(loss.parameters(), cfg.env.lr_policy)], fused=cfg.optim.fused)
+    copy_target = HardUpdate(loss, value_network_update_interval=0)  # interval 0: copies on every step() call
+    buffer = make_buffer(
+        cfg.buffer.size, task["observation_size"], cfg.buffer.prioritized, cfg.buffer.alpha, cfg.buffer.beta
+    )
+    policy = EpsilonGreedy(q_module(q_network), task["n_actions"])
+    runner = make_runner(cfg, policy)
+    learner = Learner(loss, optimizer, buffer, cfg.buffer.batch_size, method.learning_starts)
+    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS))
+
+    restored = restore(run_dir, cfg.resume)
+    if restored is not None:
+        loss.load_state_dict(restored["loss"])
+        optimizer.load_state_dict(restored["optimizer"])
+        buffer.load_state_dict(restored["buffer"])
+        runner.load_state_dict(restored["runner"])
+    book.open(restored, tensorboard)
+
+    while not book.done:
+        policy.epsilon = epsilon_at(method.epsilon, book.episode)
+        learner.reset_episode()
+        stats = runner.run_episode(policy, buffer, learner.step)
+        previous = book.episode
+        book.log_episode(stats, {**learner.episode_means(), "epsilon": policy.epsilon})
+        if book.episode % method.target_update_episodes == 0:
+            copy_target.step()
+        if book.checkpoint_due(previous):
+            book.save(
+                loss=loss.state_dict(),
+                optimizer=optimizer.state_dict(),
+                buffer=buffer.state_dict(),
+                runner=runner.state_dict(),
+            )
+    runner.close()
+    return book.finish()

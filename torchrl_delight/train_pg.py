@@ -1,0 +1,63 @@
+"""Actor-critic REINFORCE with or without the delight gate (the study's DPG and its vanilla twin)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from torchrl_delight.collectors import FastEpisodeCollector, TorchRLEpisodeCollector, episode_stats
+from torchrl_delight.envs import describe
+from torchrl_delight.models import logits_module, make_actor, make_critic
+from torchrl_delight.training import RunBook, columns_for, make_adam, make_pg_loss, restore, seed_everything
+
+LOSS_COLUMNS = ["loss_actor", "loss_value"]
+
+
+def make_collector(cfg: DictConfig, actor, n_episodes: int):
+    kwargs = dict(n_envs=n_episodes, reward_shaping=cfg.env.reward_shaping, seed=cfg.seed)
+    if cfg.collector == "torchrl":
+        return TorchRLEpisodeCollector(cfg.env.id, actor, **kwargs)
+    return FastEpisodeCollector(cfg.env.id, logits_module(actor), **kwargs)
+
+
+def update(loss, optimizer, batch) -> dict:
+    out = loss(batch)
+    optimizer.zero_grad()
+    (out["loss_actor"] + out["loss_value"]).backward()
+    optimizer.step()
+    return {key: float(value.detach()) for key, value in out.items()}
+
+
+def train_pg(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
+    seed_everything(cfg.seed, cfg.threads)
+    task = describe(cfg.env.id)
+    actor = make_actor(task["observation_size"], task["n_actions"], cfg.env.hidden)
+    critic = make_critic(task["observation_size"], cfg.env.hidden)
+    loss = make_pg_loss(cfg, actor, critic)
+    optimizer = make_adam(
+        [(actor.parameters(), cfg.env.lr_policy), (critic.parameters(), cfg.env.lr_value)], fused=cfg.optim.fused
+    )
+    collector = make_collector(cfg, actor, cfg.episodes_per_batch)
+    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS))
+
+    restored = restore(run_dir, cfg.resume)
+    if restored is not None:
+        loss.load_state_dict(restored["loss"])
+        optimizer.load_state_dict(restored["optimizer"])
+        collector.load_state_dict(restored["collector"])
+    book.open(restored, tensorboard)
+
+    while not book.done:
+        batch = collector.collect()
+        diagnostics = update(loss, optimizer, batch)
+        previous = book.episode
+        for stats in episode_stats(batch)[: book.total_episodes - book.episode]:
+            book.log_episode(stats, diagnostics)
+        if book.checkpoint_due(previous):
+            book.save(loss=loss.state_dict(), optimizer=optimizer.state_dict(), collector=collector.state_dict())
+    collector.close()
+    return book.finish()
+
+
+__all__ = ["train_pg"]

@@ -1,0 +1,168 @@
+"""Pieces both training loops share: seeding, optimizer, losses, run bookkeeping."""
+
+from __future__ import annotations
+
+import random
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchrl.objectives import ValueEstimators
+
+from torchrl_delight.dqn import DelightDQNLoss
+from torchrl_delight.reinforce import DelightReinforceLoss
+from torchrl_delight.runlog import (
+    BASE_COLUMNS,
+    MetricsLog,
+    Progress,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+    write_summary,
+)
+
+
+def seed_everything(seed: int, threads: int) -> None:
+    torch.set_num_threads(threads)
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    random.seed(seed)
+
+
+def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam:
+    # Fused Adam does one kernel per step instead of one per tensor: ~40% cheaper here.
+    return torch.optim.Adam([{"params": list(p), "lr": lr} for p, lr in groups], fused=fused or None)
+
+
+def make_pg_loss(cfg: DictConfig, actor, critic) -> DelightReinforceLoss:
+    method = cfg.method
+    loss = DelightReinforceLoss(
+        actor,
+        critic,
+        eta=cfg.eta,
+        gate=method.gate,
+        threshold=method.threshold,
+        surprisal_clip=method.surprisal_clip,
+        normalize_advantage=method.normalize_advantage,
+        loss_critic_type=method.loss_critic_type,
+    )
+    # TD(1) on whole episodes: Monte-Carlo returns minus the value baseline (the study's setting).
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=cfg.env.gamma)
+    return loss
+
+
+def make_dqn_loss(cfg: DictConfig, q_network) -> DelightDQNLoss:
+    method = cfg.method
+    loss = DelightDQNLoss(
+        q_network,
+        eta=cfg.eta,
+        gate=method.gate,
+        threshold=method.threshold,
+        double_dqn=method.double_dqn,
+        delay_value=True,
+        loss_function=method.loss_function,
+        action_space="categorical",
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.env.gamma)
+    return loss
+
+
+@dataclass
+class RunBook:
+    """Counters, metrics, checkpoints and the summary of one run directory."""
+
+    cfg: DictConfig
+    run_dir: Path
+    columns: list[str]
+    episode: int = 0
+    env_steps: int = 0
+    wall_seconds: float = 0.0
+    _started: float = field(default_factory=time.perf_counter)
+
+    def open(self, restored: dict | None, tensorboard=None) -> None:
+        if restored is not None:
+            self.episode, self.env_steps = restored["episode"], restored["env_steps"]
+            self.wall_seconds = restored["wall_seconds"]
+            set_rng_state(restored["rng"])
+        self.metrics = MetricsLog(
+            self.run_dir, self.columns, resume_from_episode=self.episode if restored else None, tensorboard=tensorboard
+        )
+        self.progress = Progress(
+            self.total_episodes, initial=self.episode, enabled=self.cfg.progress,
+            label=f"{self.cfg.env.name}/{self.cfg.method.name}",
+        )
+        self._started = time.perf_counter()
+
+    @property
+    def total_episodes(self) -> int:
+        return int(self.cfg.episodes if self.cfg.episodes is not None else self.cfg.env.episodes)
+
+    @property
+    def done(self) -> bool:
+        return self.episode >= self.total_episodes
+
+    def elapsed(self) -> float:
+        return self.wall_seconds + time.perf_counter() - self._started
+
+    def log_episode(self, stats, diagnostics: dict) -> None:
+        self.episode += 1
+        self.env_steps += stats.length
+        row = self.metrics.log(
+            {
+                "episode": self.episode,
+                "env_steps": self.env_steps,
+                "return": stats.true_return,
+                "shaped_return": stats.shaped_return,
+                "length": stats.length,
+                **diagnostics,
+                "wall_seconds": self.elapsed(),
+            }
+        )
+        self.progress.update(row, stats.length)
+
+    def checkpoint_due(self, previous_episode: int) -> bool:
+        every = self.cfg.checkpoint_every
+        return bool(every) and (self.episode // every > previous_episode // every or self.done)
+
+    def save(self, **state) -> None:
+        save_checkpoint(
+            self.run_dir,
+            {
+                "episode": self.episode,
+                "env_steps": self.env_steps,
+                "wall_seconds": self.elapsed(),
+                "rng": rng_state(),
+                **state,
+            },
+        )
+
+    def finish(self) -> dict:
+        self.metrics.close()
+        self.progress.close()
+        summary = {
+            "env": self.cfg.env.name,
+            "env_id": self.cfg.env.id,
+            "method": self.cfg.method.name,
+            "eta": float(self.cfg.eta),
+            "seed": int(self.cfg.seed),
+            "episodes": self.episode,
+            "env_steps": self.env_steps,
+            "wall_seconds": self.elapsed(),
+            "final_mean50_return": self.metrics.mean50_return,
+            "final_mean50_length": self.metrics.mean50_length,
+            "config": OmegaConf.to_container(self.cfg, resolve=True),
+        }
+        write_summary(self.run_dir, summary)
+        return summary
+
+
+def restore(run_dir: Path, resume: bool) -> dict | None:
+    return load_checkpoint(run_dir) if resume else None
+
+
+def columns_for(extra: list[str]) -> list[str]:
+    return [*BASE_COLUMNS, *extra, "wall_seconds"]
