@@ -1,0 +1,218 @@
+"""train.py end to end: learning smoke runs, outputs, determinism, resume, sweeps, bad input."""
+
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_delight.cli import check_command_line
+from torchrl_delight.config import ConfigError
+from torchrl_delight.runlog import BASE_COLUMNS, SUMMARY_KEYS
+from training import (
+    CONFIG_DIR,
+    ROOT,
+    compose_config,
+    metrics,
+    summary,
+    train_command,
+    train_in_process,
+    without_wall_time,
+)
+
+RANDOM_CARTPOLE_LENGTH = 22  # mean episode length of a uniform random policy
+
+
+def assert_complete(run_dir, episodes):
+    rows = metrics(run_dir)
+    assert [int(r["episode"]) for r in rows] == list(range(1, episodes + 1))
+    assert set(BASE_COLUMNS) <= set(rows[0]) and "wall_seconds" in rows[0]
+    assert all(r["return"] != "" and r["gate_mean"] != "" for r in rows)
+    result = summary(run_dir)
+    assert set(SUMMARY_KEYS) <= set(result)
+    assert result["episodes"] == episodes
+    assert result["env_steps"] == sum(int(r["length"]) for r in rows)
+    assert result["final_mean50_length"] == pytest.approx(float(rows[-1]["mean50_length"]))
+    return rows, result
+
+
+@pytest.mark.slow
+def test_cartpole_dpg_learns(tmp_path):
+    result = train_in_process(tmp_path, "method=dpg", "episodes=400", "seed=0")
+    rows, _ = assert_complete(tmp_path, 400)
+    assert result["final_mean50_length"] > 3 * RANDOM_CARTPOLE_LENGTH
+    assert 0 < float(rows[-1]["gate_mean"]) < 1 and float(rows[-1]["entropy"]) > 0
+
+
+@pytest.mark.slow
+def test_cartpole_delight_dqn_learns(tmp_path):
+    result = train_in_process(tmp_path, "method=delight_dqn", "episodes=200", "seed=0")
+    rows, _ = assert_complete(tmp_path, 200)
+    assert result["final_mean50_length"] > 4 * RANDOM_CARTPOLE_LENGTH
+    assert float(rows[-1]["epsilon"]) < float(rows[0]["epsilon"]) and int(rows[-1]["updates"]) > 0
+
+
+def test_same_seed_same_metrics_for_both_families(tmp_path):
+    for method, extra in (("dpg", []), ("delight_dqn", ["method.learning_starts=64"])):
+        a = train_in_process(tmp_path / f"{method}-a", f"method={method}", "episodes=30", *extra)
+        b = train_in_process(tmp_path / f"{method}-b", f"method={method}", "episodes=30", *extra)
+        assert without_wall_time(metrics(tmp_path / f"{method}-a")) == without_wall_time(metrics(tmp_path / f"{method}-b"))
+        assert a["final_mean50_return"] == b["final_mean50_return"]
+    other = train_in_process(tmp_path / "dpg-seed1", "method=dpg", "episodes=30", "seed=1")
+    assert without_wall_time(metrics(tmp_path / "dpg-seed1")) != without_wall_time(metrics(tmp_path / "dpg-a"))
+    assert other["seed"] == 1
+
+
+def test_gated_and_vanilla_configs_differ_in_the_gate_alone():
+    for gated, vanilla in (("dpg", "reinforce"), ("delight_dqn", "dqn")):
+        a = compose_config([f"method={gated}"]).method
+        b = compose_config([f"method={vanilla}"]).method
+        diff = {k for k in set(a) | set(b) if a.get(k) != b.get(k)}
+        assert diff == {"name", "gate"}, diff
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method, episodes", [("dpg", 600), ("delight_dqn", 150)])
+def test_kill_and_resume_gives_the_uninterrupted_metrics(tmp_path, method, episodes):
+    args = [f"method={method}", f"episodes={episodes}", "checkpoint_every=10", "progress=false"]
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    train_command(*args, f"hydra.run.dir={full}", check=True)
+    process = subprocess.Popen(
+        [sys.executable, str(ROOT / "train.py"), *args, f"hydra.run.dir={cut}"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    deadline = time.time() + 120
+    while not (cut / "checkpoint.pt").exists() and time.time() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    rows_at_kill = len(metrics(cut))
+    assert rows_at_kill < episodes, "the run finished before it could be killed"
+    assert not (cut / "summary.json").exists()
+    resumed = train_command(*args, f"hydra.run.dir={cut}", "resume=true", check=True)
+    assert "results in" in resumed.stdout
+    assert without_wall_time(metrics(cut)) == without_wall_time(metrics(full))
+    assert summary(cut)["final_mean50_return"] == summary(full)["final_mean50_return"]
+
+
+def test_resume_auto_skips_a_finished_run(tmp_path):
+    train_in_process(tmp_path, "episodes=5")
+    before = (tmp_path / "metrics.csv").read_bytes()
+    again = train_in_process(tmp_path, "episodes=5", "resume=auto")
+    assert again == summary(tmp_path)
+    assert (tmp_path / "metrics.csv").read_bytes() == before
+
+
+def test_multirun_of_two_seeds_and_two_etas_writes_four_runs(tmp_path):
+    result = train_command(
+        "-m", "seed=0,1", "eta=0.3,3", "episodes=10", "progress=false", f"hydra.sweep.dir={tmp_path}", check=True
+    )
+    runs = sorted(p.parent for p in tmp_path.glob("*/summary.json"))
+    assert len(runs) == 4, result.stdout
+    assert {(summary(r)["seed"], summary(r)["eta"]) for r in runs} == {(0, 0.3), (0, 3.0), (1, 0.3), (1, 3.0)}
+    for run_dir in runs:
+        assert_complete(run_dir, 10)
+
+
+def test_a_failing_job_does_not_stop_the_others(tmp_path):
+    # seed=1's directory already holds a run, so resume=false refuses that job only.
+    train_in_process(tmp_path / "episodes=5,seed=1", "episodes=5", "seed=1")
+    result = train_command("-m", "seed=0,1,2", "episodes=5", "progress=false", f"hydra.sweep.dir={tmp_path}")
+    assert result.returncode != 0
+    assert "already holds a run" in result.stderr
+    assert (tmp_path / "episodes=5,seed=0" / "summary.json").exists()
+    assert (tmp_path / "episodes=5,seed=2" / "summary.json").exists()
+    assert summary(tmp_path / "episodes=5,seed=1")["seed"] == 1
+
+
+BAD_INPUTS = [
+    (["env=pong"], "env='pong' is not allowed: choose one of acrobot, cartpole, lunarlander, mountaincar"),
+    (["method=ppo"], "method='ppo' is not allowed: choose one of delight_dqn, dpg, dqn, reinforce"),
+    (["eta=0"], "eta=0 is not allowed: must be a finite positive number"),
+    (["eta=-1"], "eta=-1 is not allowed: must be a finite positive number"),
+    (["eta=inf"], "eta=inf is not allowed: must be a finite positive number"),
+    (["eta=abc"], "eta='abc' is not allowed: must be a finite positive number"),
+    (["episodes=0"], "episodes=0 is not allowed: must be a positive integer"),
+    (["env.hidden=-3"], "env.hidden=-3 is not allowed: must be a positive integer"),
+    (["env.lr_policy=0"], "env.lr_policy=0 is not allowed: must be a finite positive number"),
+    (["env.lr_value=-1e-3"], "env.lr_value=-0.001 is not allowed: must be a finite positive number"),
+    (["method=dqn", "env.id=Pendulum-v1"], "method=dqn is not allowed on env.id='Pendulum-v1': its actions are not discrete"),
+    (["env=mountaincar", "env.reward_shaping=height"], "env.reward_shaping='height' is not allowed: choose one of none, speed, speed_height, speed_height_goal"),
+    (["-m", "seed=0,1", "eta=1,-2"], "eta=-2 is not allowed: must be a finite positive number"),
+]
+
+
+@pytest.mark.parametrize("argv, message", BAD_INPUTS)
+def test_bad_input_is_refused_before_anything_runs(argv, message):
+    with pytest.raises(ConfigError) as info:
+        check_command_line(argv, CONFIG_DIR)
+    assert str(info.value).startswith(message)
+
+
+@pytest.mark.parametrize("argv, message", [BAD_INPUTS[0], BAD_INPUTS[4], BAD_INPUTS[10], BAD_INPUTS[-1]])
+def test_bad_input_command_prints_one_line_and_writes_nothing(tmp_path, argv, message):
+    run_dir = tmp_path / "run"
+    result = train_command(*argv, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={run_dir}")
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [result.stderr.strip()]
+    assert result.stderr.startswith(f"error: {message}")
+    assert not run_dir.exists()
+
+
+def test_resume_without_a_run_is_refused_and_writes_nothing(tmp_path):
+    result = train_command("resume=true", f"hydra.run.dir={tmp_path / 'empty'}")
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"error: resume=true is not allowed: {tmp_path / 'empty'} holds no run to resume (no checkpoint.pt)"
+    assert not (tmp_path / "empty").exists()
+
+
+def test_new_run_over_an_existing_one_is_refused_and_leaves_it_intact(tmp_path):
+    train_in_process(tmp_path, "episodes=5")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    result = train_command("episodes=7", f"hydra.run.dir={tmp_path}")
+    assert result.returncode == 2 and "already holds a run" in result.stderr
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == before
+
+
+def test_default_command_reaches_every_task_and_method():
+    for env in ("cartpole", "lunarlander", "acrobot", "mountaincar"):
+        for method in ("dpg", "reinforce", "delight_dqn", "dqn"):
+            assert check_command_line([f"env={env}", f"method={method}", "hydra.run.dir=/nonexistent/x"], CONFIG_DIR) == 1
+
+
+@pytest.mark.parametrize("env", ["lunarlander", "acrobot", "mountaincar"])
+def test_other_tasks_run_a_few_episodes(tmp_path, env):
+    for method, extra in (("dpg", []), ("delight_dqn", ["method.learning_starts=32"])):
+        result = train_in_process(tmp_path / method, f"env={env}", f"method={method}", "episodes=2", *extra)
+        assert result["episodes"] == 2 and math.isfinite(result["final_mean50_return"])
+    if env == "mountaincar":
+        rows = metrics(tmp_path / "delight_dqn")
+        assert all(float(r["return"]) == -float(r["length"]) for r in rows)  # true reward: -1 per step
+        assert all(float(r["shaped_return"]) != float(r["return"]) for r in rows)
+
+
+def test_tensorboard_logger_writes_events(tmp_path):
+    train_in_process(tmp_path, "episodes=3", "logger=tensorboard")
+    assert list(tmp_path.rglob("events.out.tfevents.*"))
+
+
+def test_prioritized_replay_option_trains(tmp_path):
+    result = train_in_process(
+        tmp_path, "method=delight_dqn", "episodes=5", "buffer.prioritized=true", "method.learning_starts=32"
+    )
+    assert int(metrics(tmp_path)[-1]["updates"]) > 0 and math.isfinite(result["final_mean50_return"])
+    assert torch.isfinite(torch.tensor(float(metrics(tmp_path)[-1]["loss"])))
+
+
+def test_default_command_runs_and_says_where_results_went(tmp_path):
+    result = train_command("episodes=3", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    line = result.stdout.strip().splitlines()[-1]
+    run_dir = Path(line.split("results in ")[-1])
+    assert run_dir.is_absolute() and (run_dir / "summary.json").exists()
+    assert summary(run_dir)["env"] == "cartpole" and summary(run_dir)["method"] == "dpg"
