@@ -1,0 +1,195 @@
+"""Collection paths, replay buffers and reward shaping: fast and TorchRL paths agree."""
+
+import numpy as np
+import pytest
+import torch
+from torchrl.collectors import Collector
+from torchrl.envs import GymEnv
+from torchrl.objectives import ValueEstimators
+
+from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
+from torchrl_delight.collectors import (
+    EpsilonGreedy,
+    FastEpisodeCollector,
+    FastTransitionRunner,
+    TorchRLEpisodeCollector,
+    TorchRLTransitionRunner,
+    episode_stats,
+)
+from torchrl_delight.envs import RewardShaping, make_torchrl_env, shaped_reward, terrain_height
+from torchrl_delight.models import logits_module, make_actor, make_critic, make_q_network, q_module
+from torchrl_delight.replay import PrioritizedTransitionBuffer, TransitionBuffer
+from training import train_in_process
+
+
+@pytest.mark.parametrize("env_id, shaping", [("CartPole-v1", "none"), ("MountainCar-v0", "speed_height_goal")])
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_fast_and_torchrl_episode_batches_are_equal_under_a_deterministic_policy(env_id, shaping, n_envs):
+    actor = make_actor(4 if env_id == "CartPole-v1" else 2, 2 if env_id == "CartPole-v1" else 3, 32)
+    fast = FastEpisodeCollector(env_id, logits_module(actor), n_envs=n_envs, reward_shaping=shaping, seed=3, deterministic=True)
+    torchrl = TorchRLEpisodeCollector(env_id, actor, n_envs=1, reward_shaping=shaping, seed=3, deterministic=True)
+    # The fast path steps n_envs environments side by side; compare its first one, batch by batch.
+    fast_batch = fast.collect()
+    first_episode = fast_batch[fast_batch["collector", "traj_ids"] == fast_batch["collector", "traj_ids"][0]]
+    torchrl_batch = torchrl.collect()
+    assert set(first_episode.keys(True, True)) <= set(torchrl_batch.keys(True, True))
+    assert first_episode.shape == torchrl_batch.shape
+    for key in first_episode.keys(True, True):
+        # exact for actions, flags and observations; shaped rewards to float32 rounding
+        torch.testing.assert_close(first_episode[key], torchrl_batch[key], msg=str(key))
+    fast.close(), torchrl.close()
+
+
+def test_fast_episode_batch_layout():
+    actor = make_actor(4, 2, 16)
+    batch = FastEpisodeCollector("CartPole-v1", logits_module(actor), n_envs=4, seed=0).collect()
+    stats = episode_stats(batch)
+    assert len(stats) == 4 and sum(s.length for s in stats) == batch.shape[0]
+    done = batch["next", "done"].squeeze(-1)
+    assert done.sum() == 4 and torch.equal(done, batch["next", "terminated"].squeeze(-1) | batch["next", "truncated"].squeeze(-1))
+    # within an episode, the next observation is the following step's observation
+    same_episode = batch["collector", "traj_ids"][1:] == batch["collector", "traj_ids"][:-1]
+    assert torch.equal(batch["next", "observation"][:-1][same_episode], batch["observation"][1:][same_episode])
+    assert all(s.true_return == s.length for s in stats)  # CartPole: +1 per step
+
+
+def test_both_episode_paths_feed_the_loss_and_train(tmp_path):
+    for collector in ("fast", "torchrl"):
+        train_in_process(tmp_path / collector, "collector=" + collector, "episodes=150")
+    import csv
+
+    for collector in ("fast", "torchrl"):
+        with open(tmp_path / collector / "metrics.csv") as handle:
+            lengths = [float(r["length"]) for r in csv.DictReader(handle)]
+        assert np.mean(lengths[-50:]) > np.mean(lengths[:50]) + 5, collector
+
+
+def test_fast_and_torchrl_transition_runners_fill_the_buffer_alike():
+    torch.manual_seed(0)
+    q = make_q_network(4, 2, 16)
+    buffers = []
+    for runner_class in (FastTransitionRunner, TorchRLTransitionRunner):
+        torch.manual_seed(1)
+        # greedy: TorchRL's Collector draws from torch's RNG itself, so random actions would not line up
+        policy = EpsilonGreedy(q_module(q), 2, epsilon=0.0)
+        runner = (
+            runner_class("CartPole-v1", "none", 5)
+            if runner_class is FastTransitionRunner
+            else runner_class("CartPole-v1", policy, "none", 5)
+        )
+        buffer = TransitionBuffer(1000, 4)
+        lengths = [runner.run_episode(policy, buffer, lambda: None).length for _ in range(3)]
+        buffers.append((buffer, lengths))
+        runner.close()
+    (fast, fast_lengths), (torchrl, torchrl_lengths) = buffers
+    assert fast_lengths == torchrl_lengths and len(fast) == len(torchrl) == sum(fast_lengths)
+    for key in fast._arrays:
+        np.testing.assert_array_equal(fast._arrays[key][: len(fast)], torchrl._arrays[key][: len(torchrl)], err_msg=str(key))
+
+
+def test_transition_buffer_samples_torchrl_layout_and_wraps_around():
+    buffer = TransitionBuffer(capacity=5, obs_size=2)
+    for i in range(7):
+        buffer.add(np.full(2, i, np.float32), i % 3, float(i), np.full(2, i + 1, np.float32), i == 6, False)
+    assert len(buffer) == 5
+    batch = buffer.sample(64)
+    assert batch.shape == (64,) and batch["next", "reward"].shape == (64, 1)
+    assert set(batch["observation"][:, 0].tolist()) <= {2.0, 3.0, 4.0, 5.0, 6.0}
+    assert torch.equal(batch["next", "observation"], batch["observation"] + 1)
+    assert torch.equal(batch["next", "done"], batch["next", "reward"] == 6)
+    state = buffer.state_dict()
+    copy = TransitionBuffer(capacity=5, obs_size=2)
+    copy.load_state_dict(state)
+    torch.manual_seed(0)
+    a = buffer.sample(8)
+    torch.manual_seed(0)
+    assert torch.equal(copy.sample(8)["observation"], a["observation"])
+
+
+def test_reward_shaping_function_and_transform_agree():
+    x, v = torch.tensor([-0.5, 0.3, 0.5]), torch.tensor([0.01, -0.02, 0.0])
+    observation = torch.stack([x, v], -1)
+    terminated = torch.tensor([0.0, 0.0, 1.0])
+    reward = torch.full((3,), -1.0)
+    torch.testing.assert_close(shaped_reward("speed", reward, observation, terminated), v.abs())
+    torch.testing.assert_close(shaped_reward("speed_height", reward, observation, terminated), v.abs() + 0.45 * torch.sin(3 * x) + 0.55)
+    torch.testing.assert_close(
+        shaped_reward("speed_height_goal", reward, observation, terminated),
+        10 * v.abs() + terrain_height(x) - 1 + 100 * terminated,
+    )
+    assert shaped_reward("speed", -1.0, observation.numpy()[0], False) == pytest.approx(0.01)
+
+    env = make_torchrl_env("MountainCar-v0", "speed_height")
+    env.set_seed(0)
+    rollout = env.rollout(5)
+    expected = shaped_reward(
+        "speed_height", None, rollout["next", "observation"], rollout["next", "terminated"].float().squeeze(-1)
+    )
+    torch.testing.assert_close(rollout["next", "reward"].squeeze(-1), expected)
+    assert torch.equal(rollout["next", "true_reward"], torch.full((5, 1), -1.0))
+    with pytest.raises(ValueError, match="reward_shaping must be one of none, speed, speed_height, speed_height_goal; got 'fast'"):
+        RewardShaping("fast")
+
+
+def test_torchrl_collector_over_gymenv_feeds_delight_reinforce_loss():
+    env = GymEnv("CartPole-v1", categorical_action_encoding=True)
+    env.set_seed(0)
+    actor, critic = make_actor(4, 2, 32), make_critic(4, 32)
+    loss = DelightReinforceLoss(actor, critic, eta=1.0)
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=0.99)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    collector = Collector(env, actor, frames_per_batch=1, trajs_per_batch=2, traj_format="cat", total_frames=-1,
+                          auto_register_policy_transforms=False)
+    before = [p.detach().clone() for p in loss.parameters()]
+    for _, batch in zip(range(2), collector):
+        out = loss(batch)
+        optimizer.zero_grad()
+        (out["loss_actor"] + out["loss_value"]).backward()
+        optimizer.step()
+    collector.shutdown()
+    assert all(not torch.equal(a, b) for a, b in zip(before, loss.parameters()))
+    assert 0 < out["gate_mean"] < 1 and out["entropy"] > 0
+
+
+def test_torchrl_collector_and_replay_buffer_feed_delight_dqn_loss():
+    from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer
+    from torchrl.modules import EGreedyModule
+    from tensordict.nn import TensorDictSequential
+    from torchrl.objectives import SoftUpdate
+
+    env = GymEnv("CartPole-v1", categorical_action_encoding=True)
+    env.set_seed(0)
+    q = make_q_network(4, 2, 32)
+    policy = TensorDictSequential(q, EGreedyModule(env.action_spec, eps_init=0.5, eps_end=0.5))
+    loss = DelightDQNLoss(q, double_dqn=True, delay_value=True, action_space="categorical")
+    loss.make_value_estimator(gamma=0.99)
+    updater = SoftUpdate(loss, eps=0.9)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-3)
+    buffer = TensorDictPrioritizedReplayBuffer(alpha=0.6, beta=0.4, storage=LazyTensorStorage(1000), batch_size=32)
+    collector = Collector(env, policy, frames_per_batch=64, total_frames=256, auto_register_policy_transforms=False)
+    before = [p.detach().clone() for p in loss.parameters()]
+    for frames in collector:
+        buffer.extend(frames)
+        sample = buffer.sample()
+        out = loss(sample)
+        optimizer.zero_grad()
+        out["loss"].backward()
+        optimizer.step()
+        updater.step()
+        buffer.update_tensordict_priority(sample)
+    collector.shutdown()
+    assert all(not torch.equal(a, b) for a, b in zip(before, loss.parameters()))
+    assert torch.isfinite(out["loss"]) and 0 < out["gate_mean"] < 1
+
+
+def test_prioritized_transition_buffer_round_trip():
+    buffer = PrioritizedTransitionBuffer(capacity=50, obs_size=4)
+    for i in range(50):
+        buffer.add(np.random.randn(4).astype(np.float32), i % 2, 1.0, np.random.randn(4).astype(np.float32), False, False)
+    loss = DelightDQNLoss(make_q_network(4, 2, 16), action_space="categorical", delay_value=True)
+    loss.make_value_estimator(gamma=0.99)
+    batch = buffer.sample(16)
+    loss(batch)["loss"].backward()
+    before = buffer._buffer._sampler._sum_tree.query(0, 50)
+    buffer.update_priority(batch)
+    assert buffer._buffer._sampler._sum_tree.query(0, 50) != pytest.approx(before)
