@@ -207,3 +207,30 @@ def test_bad_construction_arguments(kwargs, message):
     with pytest.raises(ValueError) as info:
         DelightDQNLoss(q_actor(), action_space="categorical", **kwargs)
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("loss_function", ["l1", "smooth_l1"])
+def test_other_loss_functions_match_dqn_loss_without_gate(loss_function):
+    network = q_actor()
+    vanilla = build(DQNLoss, copy.deepcopy(network), double_dqn=True, loss_function=loss_function)
+    gated = build(DelightDQNLoss, network, gate="none", double_dqn=True, loss_function=loss_function)
+    batch = transitions(batch=32, one_hot=False)
+    batch["next", "reward"] *= 5  # large TD errors, so smooth_l1 differs from l2
+    torch.testing.assert_close(gated(batch.clone())["loss"], vanilla(batch.clone())["loss"])
+
+
+def test_default_td0_target_is_evaluated_directly_and_matches_value_estimate():
+    loss = build(DelightDQNLoss, q_actor(), double_dqn=True)
+    batch = transitions(batch=16, one_hot=False)
+    next_value = torch.randn(16, 1)
+    direct = loss._td_target(batch, next_value)
+    generic = loss.value_estimator.value_estimate(batch, next_value=next_value)
+    torch.testing.assert_close(direct, generic)
+    calls = []
+    original = type(loss.value_estimator).value_estimate
+    type(loss.value_estimator).value_estimate = lambda self, *a, **k: calls.append(1) or original(self, *a, **k)
+    try:
+        loss(batch)
+    finally:
+        type(loss.value_estimator).value_estimate = original
+    assert calls == []  # the direct route was taken

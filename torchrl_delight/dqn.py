@@ -12,7 +12,7 @@ from torch import nn
 from torchrl.envs.utils import step_mdp
 from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
-from torchrl.objectives.utils import distance_loss
+from torchrl.objectives.value import TD0Estimator
 
 from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
@@ -118,19 +118,22 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
-        action_values, next_value = self._q_values(tensordict)
+        forward = self._forward_plain if self._plain_q is not None else self._forward_tensordict
+        action_values, next_target, next_online = forward(tensordict)
         pick = _action_picker(tensordict.get(self.tensor_keys.action), self.action_space, action_values)
         chosen = pick(action_values)
-        target = self.value_estimator.value_estimate(
-            tensordict,
-            target_params=self.target_value_network_params,
-            next_value=next_value,
-        ).squeeze(-1)
-        per_sample = distance_loss(chosen, target, self.loss_function)
+        with torch.no_grad():
+            if self.double_dqn:
+                next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True))
+            else:
+                next_value = next_target.max(-1, keepdim=True).values
+            target = self._td_target(tensordict, next_value).squeeze(-1)
+        delta = chosen - target
+        per_sample = td_loss(delta, self.loss_function)
 
         with torch.no_grad():
-            td_error = chosen - target
-            tensordict.set(self.tensor_keys.priority, (td_error * td_error).unsqueeze(-1), inplace=True)
+            td_error = delta.detach()
+            tensordict.set(self.tensor_keys.priority, (td_error * td_error).unsqueeze(-1))
             log_softmax = torch.log_softmax(action_values, dim=-1)
             ell = surprisal(pick(log_softmax))
             td_error_abs = td_error.abs()
@@ -145,16 +148,26 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         out["loss"] = self._reduce_loss(weight * per_sample, tensordict=tensordict, weights=importance)
         return TensorDict(out, batch_size=[])
 
-    def _q_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """``Q(s, .)`` with gradient, and the detached bootstrap value of ``s'``, shaped like the reward."""
-        forward = self._forward_plain if self._plain_q is not None else self._forward_tensordict
-        action_values, next_target, next_online = forward(tensordict)
-        with torch.no_grad():
-            if self.double_dqn:
-                next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True))
-            else:
-                next_value = next_target.max(-1, keepdim=True).values
-        return action_values, next_value
+    def _td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
+        """The value estimator's target ``y`` given the bootstrap value of ``s'``.
+
+        The default TD(0) estimator is evaluated here directly, ``r + gamma (1 - terminated) V(s')``
+        (its ``value_estimate`` costs several times the arithmetic); every other
+        estimator, or TD(0) with reward averaging, goes through ``value_estimate``.
+        """
+        estimator = self.value_estimator
+        # A subclass with its own value_estimate keeps the general route.
+        plain_td0 = isinstance(estimator, TD0Estimator) and type(estimator).value_estimate is TD0Estimator.value_estimate
+        if plain_td0 and not estimator.average_rewards:
+            keys = estimator.tensor_keys
+            reward = tensordict.get(("next", keys.reward))
+            terminated = tensordict.get(("next", keys.terminated), None)
+            if terminated is None:
+                terminated = tensordict.get(("next", keys.done))
+            return reward + estimator.gamma * (~terminated).to(reward.dtype) * next_value
+        return estimator.value_estimate(
+            tensordict, target_params=self.target_value_network_params, next_value=next_value
+        )
 
     def _forward_plain(self, tensordict):
         module, in_key, _ = self._plain_q
@@ -224,6 +237,17 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
                 next_target = self.value_network(following.copy()).get(action_value_key)
         return action_values, next_target, next_online
+
+
+def td_loss(delta: torch.Tensor, loss_function: str) -> torch.Tensor:
+    """Per-sample ``loss_function(Q - y)``, as TorchRL's ``distance_loss(Q, y)``, from the TD error."""
+    if loss_function == "l2":
+        return delta.square()
+    if loss_function == "l1":
+        return delta.abs()
+    if loss_function == "smooth_l1":
+        return torch.nn.functional.smooth_l1_loss(delta, torch.zeros_like(delta), reduction="none")
+    raise NotImplementedError(f"Unknown loss {loss_function}.")
 
 
 def _action_picker(action: torch.Tensor, action_space: str, values_like: torch.Tensor):
