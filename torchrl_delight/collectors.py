@@ -8,6 +8,7 @@ paths use TorchRL's ``Collector`` and give batches with the same keys and meanin
 
 from __future__ import annotations
 
+import random
 from dataclasses import dataclass
 
 import numpy as np
@@ -214,8 +215,9 @@ class TorchRLEpisodeCollector:
 class EpsilonGreedy:
     """``argmax_a Q(s, a)``, or a uniform random action with probability ``epsilon``.
 
-    Uses torch's global RNG, so a seeded run draws the same actions. Set
-    ``epsilon`` from the schedule before each episode.
+    Draws from Python's ``random`` (seeded by the run, saved in checkpoints): a
+    draw there costs a tenth of a torch one. Set ``epsilon`` from the schedule
+    before each episode.
     """
 
     def __init__(self, q_values: nn.Module, n_actions: int, epsilon: float = 1.0):
@@ -224,8 +226,8 @@ class EpsilonGreedy:
         self.epsilon = epsilon
 
     def __call__(self, observation: torch.Tensor) -> int:
-        if float(torch.rand(())) < self.epsilon:
-            return int(torch.randint(self.n_actions, ()))
+        if random.random() < self.epsilon:
+            return random.randrange(self.n_actions)
         with torch.no_grad():
             return int(self.q_values(observation).argmax())
 

@@ -116,7 +116,7 @@ def gate_diagnostics(
     names = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", *extra]
     columns = torch.stack([weight, (weight > 0.5).to(weight.dtype), chi, surprisal, *extra.values()]).detach()
     if mask is None:
-        means = columns.reshape(len(names), -1).mean(-1)
+        means = (columns if columns.ndim == 2 else columns.reshape(len(names), -1)).mean(-1)
     else:
         columns = torch.where(mask, columns, torch.zeros_like(columns))
         means = columns.reshape(len(names), -1).sum(-1) / mask.sum().clamp_min(1)

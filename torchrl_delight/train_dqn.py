@@ -12,10 +12,17 @@ from torchrl_delight.collectors import EpsilonGreedy, FastTransitionRunner, Torc
 from torchrl_delight.envs import describe
 from torchrl_delight.models import make_q_network, q_module
 from torchrl_delight.replay import make_buffer
-from torchrl_delight.training import RunBook, columns_for, make_adam, make_dqn_loss, restore, seed_everything
+from torchrl_delight.training import (
+    RunBook,
+    clear_grads,
+    columns_for,
+    make_adam,
+    make_dqn_loss,
+    restore,
+    seed_everything,
+)
 
 LOSS_COLUMNS = ["loss", "td_error_abs_mean", "epsilon", "updates"]
-AVERAGED = ["loss", "gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy", "td_error_abs_mean"]
 
 
 def epsilon_at(schedule: DictConfig, episode: int) -> float:
@@ -38,23 +45,28 @@ class Learner:
         self.reset_episode()
 
     def reset_episode(self) -> None:
-        self._sums, self.updates = torch.zeros(len(AVERAGED)), 0
+        self._sums, self._names, self.updates = None, None, 0
 
     def step(self) -> None:
         if len(self.buffer) < self.learning_starts:
             return
         batch = self.buffer.sample(self.batch_size)
         out = self.loss(batch)
-        self.optimizer.zero_grad()
+        clear_grads(self.optimizer)
         out["loss"].backward()
         self.optimizer.step()
         self.buffer.update_priority(batch)
-        self._sums += torch.stack([out[key] for key in AVERAGED]).detach()
+        values = torch.stack(tuple(out.values())).detach()  # one stack: every output is a scalar
+        if self._sums is None:
+            self._sums, self._names = values, list(out.keys())
+        else:
+            self._sums += values
         self.updates += 1
 
     def episode_means(self) -> dict:
-        means = (self._sums / max(self.updates, 1)).tolist() if self.updates else [float("nan")] * len(AVERAGED)
-        return {**dict(zip(AVERAGED, means)), "updates": self.updates}
+        if not self.updates:
+            return {"updates": 0}  # before learning starts: the loss columns stay empty (nan)
+        return {**dict(zip(self._names, (self._sums / self.updates).tolist())), "updates": self.updates}
 
 
 def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:

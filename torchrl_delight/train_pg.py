@@ -9,7 +9,15 @@ from omegaconf import DictConfig
 from torchrl_delight.collectors import FastEpisodeCollector, TorchRLEpisodeCollector, episode_stats
 from torchrl_delight.envs import describe
 from torchrl_delight.models import logits_module, make_actor, make_critic
-from torchrl_delight.training import RunBook, columns_for, make_adam, make_pg_loss, restore, seed_everything
+from torchrl_delight.training import (
+    RunBook,
+    clear_grads,
+    columns_for,
+    make_adam,
+    make_pg_loss,
+    restore,
+    seed_everything,
+)
 
 LOSS_COLUMNS = ["loss_actor", "loss_value"]
 
@@ -23,7 +31,7 @@ def make_collector(cfg: DictConfig, actor, n_episodes: int):
 
 def update(loss, optimizer, batch) -> dict:
     out = loss(batch)
-    optimizer.zero_grad()
+    clear_grads(optimizer)
     (out["loss_actor"] + out["loss_value"]).backward()
     optimizer.step()
     return {key: float(value.detach()) for key, value in out.items()}

@@ -38,6 +38,13 @@ def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam
     return torch.optim.Adam([{"params": list(p), "lr": lr} for p, lr in groups], fused=fused or None)
 
 
+def clear_grads(optimizer: torch.optim.Optimizer) -> None:
+    """``optimizer.zero_grad()`` (set to None) without its per-call overhead (~30 us here)."""
+    for group in optimizer.param_groups:
+        for param in group["params"]:
+            param.grad = None
+
+
 def make_pg_loss(cfg: DictConfig, actor, critic) -> DelightReinforceLoss:
     method = cfg.method
     loss = DelightReinforceLoss(
@@ -68,6 +75,7 @@ def make_dqn_loss(cfg: DictConfig, q_network) -> DelightDQNLoss:
         action_space="categorical",
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.env.gamma)
+    loss.loss_mask_key = None  # replay batches are single transitions: nothing is padded
     return loss
 
 
