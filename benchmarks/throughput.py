@@ -1,0 +1,158 @@
+"""Env steps per second of train.py's pipelines against hand-written loops.
+
+    python benchmarks/throughput.py            # the README's table (about 13 minutes here)
+    python benchmarks/throughput.py --quick    # a smoke run with tiny budgets
+
+Contenders run in this one process (the multirun contest as commands), alternating,
+``--repeats`` times; each figure is the median, each ratio pipeline / baseline.
+Results go to ``benchmarks/results.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path[:0] = [str(ROOT), str(HERE)]
+os.environ.setdefault("RL_WARNINGS", "False")
+
+import torch  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+from hydra.core.global_hydra import GlobalHydra  # noqa: E402
+
+import plain_dqn  # noqa: E402
+import plain_pg  # noqa: E402
+from torchrl_delight.app import run  # noqa: E402
+from torchrl_delight.runlog import read_metrics  # noqa: E402
+
+FULL = {"pg_episodes": 400, "dqn_episodes": 150, "pg16_episodes": 1600, "sweep_episodes": 1500, "learning_starts": 1000}
+QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_episodes": 10, "learning_starts": 100}
+
+
+def pipeline(overrides: list[str]) -> list[dict]:
+    """Run train.py's job in-process; returns its metrics rows."""
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["progress=false", "checkpoint_every=0", *overrides])
+    with tempfile.TemporaryDirectory() as run_dir:
+        run(cfg, Path(run_dir))
+        return read_metrics(Path(run_dir) / "metrics.csv")
+
+
+def rate_after(log: list[tuple[int, float]], warmup_steps: int = 0) -> float:
+    """Env steps/s over the episodes that end after ``warmup_steps`` (all of them if 0)."""
+    if warmup_steps == 0:
+        return log[-1][0] / log[-1][1]
+    k = next(i for i, (steps, _) in enumerate(log) if steps >= warmup_steps)
+    return (log[-1][0] - log[k][0]) / (log[-1][1] - log[k][1])
+
+
+def rows_log(rows: list[dict]) -> list[tuple[int, float]]:
+    return [(int(r["env_steps"]), float(r["wall_seconds"])) for r in rows]
+
+
+def contenders(budget: dict) -> dict:
+    starts = budget["learning_starts"]
+    dqn = ["method=delight_dqn", f"episodes={budget['dqn_episodes']}", f"method.learning_starts={starts}"]
+    return {
+        "plain_pg": lambda: rate_after([(s, t) for s, t, _ in plain_pg.train(episodes=budget["pg_episodes"])]),
+        "pipeline_pg": lambda: rate_after(rows_log(pipeline(["method=dpg", f"episodes={budget['pg_episodes']}"]))),
+        "pipeline_pg16": lambda: rate_after(
+            rows_log(pipeline(["method=dpg", f"episodes={budget['pg16_episodes']}", "episodes_per_batch=16"]))
+        ),
+        "plain_dqn": lambda: rate_after(
+            [(s, t) for s, t, _ in plain_dqn.train(episodes=budget["dqn_episodes"], learning_starts=starts)], starts
+        ),
+        "pipeline_dqn": lambda: rate_after(rows_log(pipeline(dqn)), starts),
+    }
+
+
+def sweep_seconds(budget: dict, parallel: bool, sweep_dir: Path) -> float:
+    command = [
+        sys.executable, str(ROOT / "train.py"), "-m", "seed=0,1,2,3", "method=dpg",
+        f"episodes={budget['sweep_episodes']}", "progress=false", f"hydra.sweep.dir={sweep_dir}",
+    ]
+    if parallel:
+        command += ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, capture_output=True, cwd=ROOT)
+    return time.perf_counter() - start
+
+
+def machine() -> dict:
+    model = platform.processor()
+    try:
+        model = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    import torchrl
+
+    return {
+        "cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
+        "torch": torch.__version__, "torchrl": torchrl.__version__, "platform": platform.platform(),
+    }
+
+
+CONTESTS = [
+    ("PG pipeline / plain PG loop", "pipeline_pg", "plain_pg", 1.0),
+    ("DQN pipeline / plain DQN loop", "pipeline_dqn", "plain_dqn", 1.0),
+    ("PG, 16 episodes per batch / plain single-env loop", "pipeline_pg16", "plain_pg", 3.0),
+    ("4-run parallel multirun / sequential", "sweep_parallel", "sweep_sequential", 1.7),
+]
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="tiny budgets: checks the script, not the speed")
+    parser.add_argument("--out", type=Path, default=HERE / "results.json")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"--repeats must be at least 1, got {args.repeats}")
+    budget = QUICK if args.quick else FULL
+    torch.set_num_threads(1)
+    runs = contenders(budget)
+    samples: dict[str, list[float]] = {name: [] for name in [*runs, "sweep_parallel", "sweep_sequential"]}
+    with tempfile.TemporaryDirectory() as scratch:
+        for repeat in range(args.repeats):
+            for name, measure in runs.items():
+                samples[name].append(measure())
+                print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
+            for parallel, name in ((False, "sweep_sequential"), (True, "sweep_parallel")):
+                seconds = sweep_seconds(budget, parallel, Path(scratch) / f"{name}-{repeat}")
+                samples[name].append(4 * budget["sweep_episodes"] / seconds)  # whole sweep, episodes/s
+                print(f"repeat {repeat + 1}: {name} {seconds:.1f} s", flush=True)
+    medians = {name: statistics.median(values) for name, values in samples.items()}
+    results = {
+        "machine": machine(),
+        "budget": budget,
+        "repeats": args.repeats,
+        "samples": samples,
+        "medians": medians,
+        "contests": [
+            {"contest": title, "ratio": medians[ours] / medians[base], "target": target,
+             "pipeline": medians[ours], "baseline": medians[base]}
+            for title, ours, base, target in CONTESTS
+        ],
+        "units": "env steps/s (sweeps: episodes/s of the whole sweep)",
+    }
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\n| contest | pipeline | baseline | ratio | target |\n|---|---|---|---|---|")
+    for row in results["contests"]:
+        print(f"| {row['contest']} | {row['pipeline']:.0f} | {row['baseline']:.0f} | {row['ratio']:.2f} | >= {row['target']} |")
+    print(f"\nwritten to {args.out}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,5 @@
+# @package _global_
+# eta sweep arm: DPG at eta = 0.3.
+defaults:
+  - override /method: dpg
+eta: 0.3

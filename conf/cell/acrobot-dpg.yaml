@@ -1,0 +1,5 @@
+# @package _global_
+# Study row: acrobot with dpg.
+defaults:
+  - override /env: acrobot
+  - override /method: dpg

@@ -1,0 +1,5 @@
+# @package _global_
+# Study row: cartpole with dpg.
+defaults:
+  - override /env: cartpole
+  - override /method: dpg

@@ -1,0 +1,172 @@
+"""The report: statistics on synthetic runs, figures, messages, and a real sweep end to end."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from torchrl_delight.report import bootstrap_ci, find_runs, report
+from torchrl_delight.runlog import BASE_COLUMNS
+from training import ROOT, metrics, summary, train_command, train_in_process
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="none", episodes=60):
+    family = "dqn" if "dqn" in method else "pg"
+    gate = "none" if method in ("reinforce", "dqn") else "sigmoid"
+    run_dir = root / env / method / f"eta={eta}" / f"norm={normalize}" / f"seed={seed}"
+    run_dir.mkdir(parents=True)
+    column = "mean50_return" if env == "lunarlander" else "mean50_length"
+    rng = np.random.default_rng(seed)
+    header = [*BASE_COLUMNS, "wall_seconds"]
+    lines = [",".join(header)]
+    for episode in range(1, episodes + 1):
+        value = final * episode / episodes
+        row = {k: "0.5" for k in header}
+        row.update(episode=str(episode), mean50_return=str(value), mean50_length=str(value),
+                   gate_mean=str(0.5 + 0.1 * rng.standard_normal()), entropy="0.6")
+        lines.append(",".join(row[k] for k in header))
+    (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
+    config = {"env": {"name": env, "reward_shaping": shaping},
+              "method": {"name": method, "family": family, "gate": gate, "normalize_advantage": normalize}}
+    (run_dir / "summary.json").write_text(json.dumps({
+        "env": env, "method": method, "eta": eta, "seed": seed, "episodes": episodes, "env_steps": 1,
+        "wall_seconds": 1.0, "final_mean50_return": final if column == "mean50_return" else -1.0,
+        "final_mean50_length": final if column == "mean50_length" else 1.0, "config": config,
+    }))
+    return run_dir
+
+
+@pytest.fixture
+def synthetic(tmp_path):
+    root = tmp_path / "runs"
+    for seed, (gated, vanilla) in enumerate([(400, 100), (410, 110), (420, 120), (430, 130), (440, 140)]):
+        fake_run(root, "cartpole", "dpg", seed, gated)
+        fake_run(root, "cartpole", "reinforce", seed, vanilla)
+    for seed, (gated, vanilla) in enumerate([(90, 95), (100, 85), (110, 105)]):
+        fake_run(root, "acrobot", "dpg", seed, gated)
+        fake_run(root, "acrobot", "reinforce", seed, vanilla)
+    for seed, (gated, vanilla) in enumerate([(150, 110), (160, 100), (170, 105)]):  # lower is better
+        fake_run(root, "mountaincar", "delight_dqn", seed, gated, shaping="speed_height_goal")
+        fake_run(root, "mountaincar", "dqn", seed, vanilla, shaping="speed_height_goal")
+    return root
+
+
+def test_bootstrap_ci_properties():
+    assert bootstrap_ci([3.0]) == (3.0, 3.0, 3.0)
+    assert bootstrap_ci([2.0, 2.0, 2.0]) == (2.0, 2.0, 2.0)
+    values = np.random.default_rng(1).normal(10, 2, size=400)
+    mean, low, high = bootstrap_ci(values)
+    assert mean == pytest.approx(values.mean())
+    half_width = 1.96 * values.std(ddof=1) / np.sqrt(len(values))
+    assert low == pytest.approx(mean - half_width, abs=0.05) and high == pytest.approx(mean + half_width, abs=0.05)
+    assert bootstrap_ci([1.0, 5.0])[1:] == (1.0, 5.0) or 1.0 <= bootstrap_ci([1.0, 5.0])[1] < bootstrap_ci([1.0, 5.0])[2] <= 5.0
+
+
+def test_table_means_counts_and_winners(synthetic, tmp_path):
+    result = report([synthetic], tmp_path / "out")
+    rows = {row["task"]: row for row in result["rows"]}
+    cartpole = rows["CartPole"]
+    assert cartpole["gated"].mean == pytest.approx(420) and cartpole["gated"].n == 5
+    assert cartpole["vanilla"].mean == pytest.approx(120) and cartpole["vanilla"].n == 5
+    assert 400 <= cartpole["gated"].low < 420 < cartpole["gated"].high <= 440
+    assert cartpole["winner"] == "DPG"
+    assert rows["Acrobot"]["winner"] == "no separation" and rows["Acrobot"]["gated"].n == 3
+    mountaincar = rows["MountainCar (DQN, speed_height_goal)"]
+    assert mountaincar["winner"] == "Vanilla"  # shorter episodes are better
+    assert mountaincar["study"] == (102.3, 108.8)
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "| CartPole | Mean50 ep. length (higher is better) | 420.0 ±" in table and "(n=5)" in table
+    assert "479 / 490" in table and "| DPG |" in table
+
+
+def test_figures_are_written(synthetic, tmp_path):
+    report([synthetic], tmp_path / "out")
+    for name in ("curves_cartpole.png", "curves_acrobot.png", "curves_mountaincar.png", "gate_diagnostics.png"):
+        data = (tmp_path / "out" / name).read_bytes()
+        assert data.startswith(PNG) and len(data) > 5000, name
+
+
+def test_eta_sweep_outputs(tmp_path):
+    root = tmp_path / "eta"
+    for normalize in (False, True):
+        for seed in range(3):
+            fake_run(root, "cartpole", "reinforce", seed, 200 + seed, normalize=normalize)
+            for eta, final in ((0.1, 300), (1.0, 350), (10.0, 250)):
+                fake_run(root, "cartpole", "dpg", seed, final + seed + (20 if normalize else 0), eta=eta, normalize=normalize)
+    result = report([root], tmp_path / "out")
+    entry = result["grid"][("cartpole", True)]
+    assert list(entry["etas"]) == [0.1, 1.0, 10.0]
+    assert entry["etas"][1.0].mean == pytest.approx(371) and entry["etas"][1.0].n == 3
+    assert entry["vanilla"].mean == pytest.approx(201)
+    for name in ("eta_sweep.png", "gate_diagnostics_eta.png"):
+        assert (tmp_path / "out" / name).read_bytes().startswith(PNG)
+    assert "| cartpole | standardised | 10 | 270.0 ±" in (tmp_path / "out" / "eta_sweep.md").read_text()
+
+
+def test_incomplete_and_unreadable_runs_are_named_and_the_rest_reported(synthetic, tmp_path, capsys):
+    broken = fake_run(synthetic, "cartpole", "dpg", 9, 999)
+    (broken / "summary.json").write_text("{not json")
+    partial = fake_run(synthetic, "cartpole", "dpg", 8, 999)
+    (partial / "summary.json").unlink()
+    runs, warnings = find_runs([synthetic])
+    assert len(runs) == 22
+    assert any(str(broken) in w for w in warnings) and any(str(partial) in w for w in warnings)
+    report([synthetic], tmp_path / "out")
+    assert str(partial) in capsys.readouterr().err
+
+
+def test_no_runs_is_a_clear_error(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "torchrl_delight.report", str(tmp_path), "--out", str(tmp_path / "o")],
+                            capture_output=True, text=True, cwd=ROOT)
+    assert result.returncode != 0
+    assert result.stderr.strip() == f"error: no finished runs under {tmp_path} (looked for metrics.csv with a complete summary.json)"
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_tiny_preset_sweep_then_report(tmp_path):
+    sweep = tmp_path / "sweep"
+    result = train_command("-m", "+experiment=study", "+cell=cartpole-dpg,cartpole-reinforce", "seed=0,1", "episodes=8",
+                           f"hydra.sweep.dir={sweep}", check=False)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert len(list(sweep.rglob("summary.json"))) == 4
+    out = subprocess.run([sys.executable, "-m", "torchrl_delight.report", str(sweep), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    assert "table.md" in out.stdout
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "| CartPole |" in table and table.count("(n=2)") == 2
+    assert (tmp_path / "out" / "curves_cartpole.png").read_bytes().startswith(PNG)
+
+
+def test_interrupted_sweep_completes_on_rerun_without_redoing_finished_runs(tmp_path):
+    sweep = tmp_path / "sweep"
+    args = ["-m", "seed=0,1,2", "episodes=40", "checkpoint_every=20", "resume=auto", f"hydra.sweep.dir={sweep}"]
+    finished = train_in_process(sweep / "checkpoint_every=20,episodes=40,seed=0", "seed=0", "episodes=40")
+    finished_bytes = (sweep / "checkpoint_every=20,episodes=40,seed=0" / "metrics.csv").read_bytes()
+    # seed=1 was interrupted right after its checkpoint at episode 20
+    interrupted = sweep / "checkpoint_every=20,episodes=40,seed=1"
+    train_in_process(interrupted, "seed=1", "episodes=20", "checkpoint_every=20")
+    (interrupted / "summary.json").unlink()
+    result = train_command(*args)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "already finished" in result.stdout
+    assert (sweep / "checkpoint_every=20,episodes=40,seed=0" / "metrics.csv").read_bytes() == finished_bytes
+    assert summary(sweep / "checkpoint_every=20,episodes=40,seed=0")["wall_seconds"] == finished["wall_seconds"]
+    assert [int(r["episode"]) for r in metrics(interrupted)] == list(range(1, 41))
+    reference = tmp_path / "reference"
+    train_in_process(reference, "seed=1", "episodes=40")
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_seconds"} for r in rows]  # noqa: E731
+    assert strip(metrics(interrupted)) == strip(metrics(reference))
+    assert summary(sweep / "checkpoint_every=20,episodes=40,seed=2")["episodes"] == 40
+
+
+@pytest.mark.slow
+def test_submitit_local_launcher_runs_a_sweep(tmp_path):
+    result = train_command("-m", "seed=0,1", "episodes=5", "hydra/launcher=submitit_local",
+                           f"hydra.sweep.dir={tmp_path}", "hydra.launcher.timeout_min=5")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert {summary(p.parent)["seed"] for p in tmp_path.rglob("summary.json")} == {0, 1}
