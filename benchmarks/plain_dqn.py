@@ -27,6 +27,7 @@ def train(
     np.random.seed(seed)
     torch.manual_seed(seed)
     env = gym.make(env_id)
+    env.action_space.seed(seed)
     n_obs, n_act = env.observation_space.shape[0], env.action_space.n
     q = nn.Sequential(nn.Linear(n_obs, hidden), nn.ReLU(), nn.Linear(hidden, n_act))
     target = copy.deepcopy(q)

@@ -1,6 +1,6 @@
 """Env steps per second of train.py's pipelines against hand-written loops.
 
-    python benchmarks/throughput.py            # the README's table (about 13 minutes here)
+    python benchmarks/throughput.py            # the README's table (about 20 minutes here)
     python benchmarks/throughput.py --quick    # a smoke run with tiny budgets
 
 Contenders run in this one process (the multirun contest as commands), alternating,
@@ -35,7 +35,7 @@ import plain_pg  # noqa: E402
 from torchrl_delight.app import run  # noqa: E402
 from torchrl_delight.runlog import read_metrics  # noqa: E402
 
-FULL = {"pg_episodes": 400, "dqn_episodes": 150, "pg16_episodes": 1600, "sweep_episodes": 1500, "learning_starts": 1000}
+FULL = {"pg_episodes": 400, "dqn_episodes": 150, "pg16_episodes": 1600, "sweep_episodes": 2000, "learning_starts": 1000}
 QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_episodes": 10, "learning_starts": 100}
 
 

@@ -15,6 +15,7 @@ from torchrl_delight.replay import make_buffer
 from torchrl_delight.training import (
     RunBook,
     clear_grads,
+    fewer_gc_pauses,
     columns_for,
     make_adam,
     make_dqn_loss,
@@ -93,20 +94,21 @@ def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
         runner.load_state_dict(restored["runner"])
     book.open(restored, tensorboard)
 
-    while not book.done:
-        policy.epsilon = epsilon_at(method.epsilon, book.episode)
-        learner.reset_episode()
-        stats = runner.run_episode(policy, buffer, learner.step)
-        previous = book.episode
-        book.log_episode(stats, {**learner.episode_means(), "epsilon": policy.epsilon})
-        if book.episode % method.target_update_episodes == 0:
-            copy_target.step()
-        if book.checkpoint_due(previous):
-            book.save(
-                loss=loss.state_dict(),
-                optimizer=optimizer.state_dict(),
-                buffer=buffer.state_dict(),
-                runner=runner.state_dict(),
-            )
+    with fewer_gc_pauses():
+        while not book.done:
+            policy.epsilon = epsilon_at(method.epsilon, book.episode)
+            learner.reset_episode()
+            stats = runner.run_episode(policy, buffer, learner.step)
+            previous = book.episode
+            book.log_episode(stats, {**learner.episode_means(), "epsilon": policy.epsilon})
+            if book.episode % method.target_update_episodes == 0:
+                copy_target.step()
+            if book.checkpoint_due(previous):
+                book.save(
+                    loss=loss.state_dict(),
+                    optimizer=optimizer.state_dict(),
+                    buffer=buffer.state_dict(),
+                    runner=runner.state_dict(),
+                )
     runner.close()
     return book.finish()

@@ -12,6 +12,7 @@ from torchrl_delight.models import logits_module, make_actor, make_critic
 from torchrl_delight.training import (
     RunBook,
     clear_grads,
+    fewer_gc_pauses,
     columns_for,
     make_adam,
     make_pg_loss,
@@ -56,14 +57,15 @@ def train_pg(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
         collector.load_state_dict(restored["collector"])
     book.open(restored, tensorboard)
 
-    while not book.done:
-        batch = collector.collect()
-        diagnostics = update(loss, optimizer, batch)
-        previous = book.episode
-        for stats in episode_stats(batch)[: book.total_episodes - book.episode]:
-            book.log_episode(stats, diagnostics)
-        if book.checkpoint_due(previous):
-            book.save(loss=loss.state_dict(), optimizer=optimizer.state_dict(), collector=collector.state_dict())
+    with fewer_gc_pauses():
+        while not book.done:
+            batch = collector.collect()
+            diagnostics = update(loss, optimizer, batch)
+            previous = book.episode
+            for stats in episode_stats(batch)[: book.total_episodes - book.episode]:
+                book.log_episode(stats, diagnostics)
+            if book.checkpoint_due(previous):
+                book.save(loss=loss.state_dict(), optimizer=optimizer.state_dict(), collector=collector.state_dict())
     collector.close()
     return book.finish()
 

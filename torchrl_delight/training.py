@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import random
 import time
 from dataclasses import dataclass, field
@@ -36,6 +38,25 @@ def seed_everything(seed: int, threads: int) -> None:
 def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam:
     # Fused Adam does one kernel per step instead of one per tensor: ~40% cheaper here.
     return torch.optim.Adam([{"params": list(p), "lr": lr} for p, lr in groups], fused=fused or None)
+
+
+@contextlib.contextmanager
+def fewer_gc_pauses(gen0_threshold: int = 50_000):
+    """Run the training loop with rarer cyclic-garbage collections.
+
+    Every update allocates many short-lived Python objects (TensorDicts, tensors), so
+    the default threshold (700 allocations) collects every few env steps; this cost
+    the DQN pipeline ~10% of its time here. Objects that exist before the loop (the
+    modules, the buffer) are frozen out of collection; settings are restored after.
+    """
+    old = gc.get_threshold()
+    gc.freeze()
+    gc.set_threshold(gen0_threshold, *old[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        gc.unfreeze()
 
 
 def clear_grads(optimizer: torch.optim.Optimizer) -> None:
