@@ -234,3 +234,18 @@ def test_default_td0_target_is_evaluated_directly_and_matches_value_estimate():
     finally:
         type(loss.value_estimator).value_estimate = original
     assert calls == []  # the direct route was taken
+
+
+def test_set_keys_reads_custom_action_reward_and_priority_keys():
+    network = q_actor()
+    plain = build(DelightDQNLoss, copy.deepcopy(network), double_dqn=True)
+    custom = build(DelightDQNLoss, network, double_dqn=True)
+    custom.load_state_dict(plain.state_dict())
+    custom.set_keys(action="act", reward="rew", priority="prio")
+    batch = transitions(batch=16, one_hot=False)
+    renamed = batch.clone()
+    renamed.rename_key_("action", "act")
+    renamed.rename_key_(("next", "reward"), ("next", "rew"))
+    torch.testing.assert_close(custom(renamed)["loss"], plain(batch)["loss"])
+    torch.testing.assert_close(renamed["prio"], batch["td_error"])
+    assert "act" in custom.in_keys and ("next", "rew") in custom.in_keys

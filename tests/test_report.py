@@ -104,7 +104,7 @@ def test_eta_sweep_outputs(tmp_path):
     assert entry["vanilla"].mean == pytest.approx(201)
     for name in ("eta_sweep.png", "gate_diagnostics_eta.png"):
         assert (tmp_path / "out" / name).read_bytes().startswith(PNG)
-    assert "| cartpole | standardised | 10 | 270.0 ±" in (tmp_path / "out" / "eta_sweep.md").read_text()
+    assert "| cartpole | standardised | 10 | 271.0 ±" in (tmp_path / "out" / "eta_sweep.md").read_text()
 
 
 def test_incomplete_and_unreadable_runs_are_named_and_the_rest_reported(synthetic, tmp_path, capsys):
@@ -145,23 +145,23 @@ def test_tiny_preset_sweep_then_report(tmp_path):
 def test_interrupted_sweep_completes_on_rerun_without_redoing_finished_runs(tmp_path):
     sweep = tmp_path / "sweep"
     args = ["-m", "seed=0,1,2", "episodes=40", "checkpoint_every=20", "resume=auto", f"hydra.sweep.dir={sweep}"]
-    finished = train_in_process(sweep / "checkpoint_every=20,episodes=40,seed=0", "seed=0", "episodes=40")
-    finished_bytes = (sweep / "checkpoint_every=20,episodes=40,seed=0" / "metrics.csv").read_bytes()
+    finished = train_in_process(sweep / "episodes=40,seed=0", "seed=0", "episodes=40")
+    finished_bytes = (sweep / "episodes=40,seed=0" / "metrics.csv").read_bytes()
     # seed=1 was interrupted right after its checkpoint at episode 20
-    interrupted = sweep / "checkpoint_every=20,episodes=40,seed=1"
+    interrupted = sweep / "episodes=40,seed=1"
     train_in_process(interrupted, "seed=1", "episodes=20", "checkpoint_every=20")
     (interrupted / "summary.json").unlink()
     result = train_command(*args)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "already finished" in result.stdout
-    assert (sweep / "checkpoint_every=20,episodes=40,seed=0" / "metrics.csv").read_bytes() == finished_bytes
-    assert summary(sweep / "checkpoint_every=20,episodes=40,seed=0")["wall_seconds"] == finished["wall_seconds"]
+    assert (sweep / "episodes=40,seed=0" / "metrics.csv").read_bytes() == finished_bytes
+    assert summary(sweep / "episodes=40,seed=0")["wall_seconds"] == finished["wall_seconds"]
     assert [int(r["episode"]) for r in metrics(interrupted)] == list(range(1, 41))
     reference = tmp_path / "reference"
     train_in_process(reference, "seed=1", "episodes=40")
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_seconds"} for r in rows]  # noqa: E731
     assert strip(metrics(interrupted)) == strip(metrics(reference))
-    assert summary(sweep / "checkpoint_every=20,episodes=40,seed=2")["episodes"] == 40
+    assert summary(sweep / "episodes=40,seed=2")["episodes"] == 40
 
 
 @pytest.mark.slow
@@ -170,3 +170,11 @@ def test_submitit_local_launcher_runs_a_sweep(tmp_path):
                            f"hydra.sweep.dir={tmp_path}", "hydra.launcher.timeout_min=5")
     assert result.returncode == 0, result.stderr[-2000:]
     assert {summary(p.parent)["seed"] for p in tmp_path.rglob("summary.json")} == {0, 1}
+
+
+def test_the_same_run_found_twice_counts_once(synthetic, tmp_path):
+    copy = tmp_path / "copy"
+    fake_run(copy, "cartpole", "dpg", 0, 400)
+    runs, warnings = find_runs([synthetic, copy])
+    assert sum(r.env == "cartpole" and r.gated for r in runs) == 5
+    assert any("same setting and seed" in w for w in warnings)

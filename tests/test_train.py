@@ -216,3 +216,14 @@ def test_default_command_runs_and_says_where_results_went(tmp_path):
     run_dir = Path(line.split("results in ")[-1])
     assert run_dir.is_absolute() and (run_dir / "summary.json").exists()
     assert summary(run_dir)["env"] == "cartpole" and summary(run_dir)["method"] == "dpg"
+
+
+def test_dpg_pipeline_reproduces_the_hand_written_loop(tmp_path):
+    """train.py's fast path and benchmarks/plain_pg.py (Categorical, graph kept per step) learn identically."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import plain_pg
+
+    torch.set_num_threads(1)
+    hand_written = [length for _, _, length in plain_pg.train(episodes=120, seed=4)]
+    train_in_process(tmp_path, "method=dpg", "episodes=120", "seed=4")
+    assert [int(r["length"]) for r in metrics(tmp_path)] == hand_written

@@ -105,7 +105,19 @@ def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
                 )
             except (KeyError, TypeError, ValueError, OSError) as error:
                 warnings.append(f"warning: skipping {run_dir}: unreadable ({type(error).__name__}: {error})")
-    return runs, warnings
+    return _without_duplicates(runs, warnings), warnings
+
+
+def _without_duplicates(runs: list[Run], warnings: list[str]) -> list[Run]:
+    """One run per (setting, gate, eta, seed): the same seed twice would shrink the CIs falsely."""
+    seen: dict[tuple, Run] = {}
+    for run in runs:
+        key = (*run.setting, run.gated, run.eta if run.gated else None, run.seed)
+        if key in seen:
+            warnings.append(f"warning: skipping {run.path}: same setting and seed as {seen[key].path}")
+        else:
+            seen[key] = run
+    return list(seen.values())
 
 
 def bootstrap_ci(values, samples: int = BOOTSTRAP_SAMPLES, level: float = 0.95, seed: int = 0):

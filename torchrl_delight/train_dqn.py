@@ -19,7 +19,6 @@ from torchrl_delight.training import (
     columns_for,
     make_adam,
     make_dqn_loss,
-    restore,
     seed_everything,
 )
 
@@ -84,15 +83,9 @@ def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
     policy = EpsilonGreedy(q_module(q_network), task["n_actions"])
     runner = make_runner(cfg, policy)
     learner = Learner(loss, optimizer, buffer, cfg.buffer.batch_size, method.learning_starts)
-    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS))
-
-    restored = restore(run_dir, cfg.resume)
-    if restored is not None:
-        loss.load_state_dict(restored["loss"])
-        optimizer.load_state_dict(restored["optimizer"])
-        buffer.load_state_dict(restored["buffer"])
-        runner.load_state_dict(restored["runner"])
-    book.open(restored, tensorboard)
+    parts = {"loss": loss, "optimizer": optimizer, "buffer": buffer, "runner": runner}
+    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), parts)
+    book.open(tensorboard)  # restores the parts from the checkpoint when resuming
 
     with fewer_gc_pauses():
         while not book.done:
@@ -103,12 +96,6 @@ def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
             book.log_episode(stats, {**learner.episode_means(), "epsilon": policy.epsilon})
             if book.episode % method.target_update_episodes == 0:
                 copy_target.step()
-            if book.checkpoint_due(previous):
-                book.save(
-                    loss=loss.state_dict(),
-                    optimizer=optimizer.state_dict(),
-                    buffer=buffer.state_dict(),
-                    runner=runner.state_dict(),
-                )
+            book.save_if_due(previous)
     runner.close()
     return book.finish()

@@ -16,7 +16,6 @@ from torchrl_delight.training import (
     columns_for,
     make_adam,
     make_pg_loss,
-    restore,
     seed_everything,
 )
 
@@ -48,14 +47,8 @@ def train_pg(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
         [(actor.parameters(), cfg.env.lr_policy), (critic.parameters(), cfg.env.lr_value)], fused=cfg.optim.fused
     )
     collector = make_collector(cfg, actor, cfg.episodes_per_batch)
-    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS))
-
-    restored = restore(run_dir, cfg.resume)
-    if restored is not None:
-        loss.load_state_dict(restored["loss"])
-        optimizer.load_state_dict(restored["optimizer"])
-        collector.load_state_dict(restored["collector"])
-    book.open(restored, tensorboard)
+    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), {"loss": loss, "optimizer": optimizer, "collector": collector})
+    book.open(tensorboard)  # restores the parts from the checkpoint when resuming
 
     with fewer_gc_pauses():
         while not book.done:
@@ -64,8 +57,7 @@ def train_pg(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
             previous = book.episode
             for stats in episode_stats(batch)[: book.total_episodes - book.episode]:
                 book.log_episode(stats, diagnostics)
-            if book.checkpoint_due(previous):
-                book.save(loss=loss.state_dict(), optimizer=optimizer.state_dict(), collector=collector.state_dict())
+            book.save_if_due(previous)
     collector.close()
     return book.finish()
 

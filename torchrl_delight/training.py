@@ -102,18 +102,27 @@ def make_dqn_loss(cfg: DictConfig, q_network) -> DelightDQNLoss:
 
 @dataclass
 class RunBook:
-    """Counters, metrics, checkpoints and the summary of one run directory."""
+    """Counters, metrics, checkpoints and the summary of one run directory.
+
+    ``parts`` are the objects a checkpoint holds (anything with ``state_dict`` and
+    ``load_state_dict``: loss, optimizer, collector, buffer), saved and restored by name.
+    """
 
     cfg: DictConfig
     run_dir: Path
     columns: list[str]
+    parts: dict
     episode: int = 0
     env_steps: int = 0
     wall_seconds: float = 0.0
     _started: float = field(default_factory=time.perf_counter)
 
-    def open(self, restored: dict | None, tensorboard=None) -> None:
+    def open(self, tensorboard=None) -> None:
+        """Start the metrics (and, with ``cfg.resume``, restore the checkpoint first)."""
+        restored = load_checkpoint(self.run_dir) if self.cfg.resume else None
         if restored is not None:
+            for name, part in self.parts.items():
+                part.load_state_dict(restored[name])
             self.episode, self.env_steps = restored["episode"], restored["env_steps"]
             self.wall_seconds = restored["wall_seconds"]
             set_rng_state(restored["rng"])
@@ -157,7 +166,9 @@ class RunBook:
         every = self.cfg.checkpoint_every
         return bool(every) and (self.episode // every > previous_episode // every or self.done)
 
-    def save(self, **state) -> None:
+    def save_if_due(self, previous_episode: int) -> None:
+        if not self.checkpoint_due(previous_episode):
+            return
         save_checkpoint(
             self.run_dir,
             {
@@ -165,7 +176,7 @@ class RunBook:
                 "env_steps": self.env_steps,
                 "wall_seconds": self.elapsed(),
                 "rng": rng_state(),
-                **state,
+                **{name: part.state_dict() for name, part in self.parts.items()},
             },
         )
 
@@ -187,10 +198,6 @@ class RunBook:
         }
         write_summary(self.run_dir, summary)
         return summary
-
-
-def restore(run_dir: Path, resume: bool) -> dict | None:
-    return load_checkpoint(run_dir) if resume else None
 
 
 def columns_for(extra: list[str]) -> list[str]:

@@ -1,0 +1,112 @@
+"""Cost of one DQN gradient step (forward + backward + Adam), batch 64, 128 units, one thread.
+
+    python benchmarks/dqn_update.py
+
+TorchRL's ``DQNLoss``, ``DelightDQNLoss`` and the same math in plain torch, alternated,
+7 rounds of 500 updates; prints medians in microseconds and ratios to plain torch.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("RL_WARNINGS", "False")
+
+import torch  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
+from torch import nn  # noqa: E402
+from torchrl.data import Categorical  # noqa: E402
+from torchrl.modules import QValueActor  # noqa: E402
+from torchrl.objectives import DQNLoss  # noqa: E402
+
+from torchrl_delight import DelightDQNLoss  # noqa: E402
+
+BATCH, HIDDEN, GAMMA = 64, 128, 0.99
+
+
+def batch() -> TensorDict:
+    return TensorDict(
+        {
+            "observation": torch.randn(BATCH, 4),
+            "action": torch.randint(0, 2, (BATCH,)),
+            "next": {
+                "observation": torch.randn(BATCH, 4),
+                "reward": torch.randn(BATCH, 1),
+                "done": torch.zeros(BATCH, 1, dtype=torch.bool),
+                "terminated": torch.zeros(BATCH, 1, dtype=torch.bool),
+            },
+        },
+        [BATCH],
+    )
+
+
+def net() -> nn.Module:
+    return nn.Sequential(nn.Linear(4, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 2))
+
+
+def torchrl_step(loss_class):
+    loss = loss_class(QValueActor(net(), in_keys=["observation"], spec=Categorical(2)),
+                      double_dqn=True, delay_value=True, action_space="categorical")
+    loss.make_value_estimator(gamma=GAMMA)
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-3)
+    data = batch()
+
+    def step():
+        out = loss(data)
+        optimizer.zero_grad()
+        out["loss"].backward()
+        optimizer.step()
+
+    return step
+
+
+def plain_step():
+    q = net()
+    target = copy.deepcopy(q)
+    optimizer = torch.optim.Adam(q.parameters(), lr=1e-3)
+    data = batch()
+    obs, action, next_obs = data["observation"], data["action"], data["next", "observation"]
+    reward, terminated = data["next", "reward"].squeeze(-1), data["next", "terminated"].squeeze(-1)
+
+    def step():
+        q_all = q(obs)
+        q_taken = q_all.gather(1, action[:, None]).squeeze(1)
+        with torch.no_grad():
+            next_action = q(next_obs).argmax(1, keepdim=True)
+            y = reward + GAMMA * (~terminated) * target(next_obs).gather(1, next_action).squeeze(1)
+            surprisal = -torch.log_softmax(q_all, 1).gather(1, action[:, None]).squeeze(1)
+            gate = torch.sigmoid((q_taken - y).abs() * surprisal)
+        loss = (gate * (q_taken - y) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+    return step
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    steps = {"plain torch": plain_step(), "DelightDQNLoss": torchrl_step(DelightDQNLoss), "TorchRL DQNLoss": torchrl_step(DQNLoss)}
+    samples = {name: [] for name in steps}
+    for _ in range(7):
+        for name, step in steps.items():
+            for _ in range(50):
+                step()
+            start = time.perf_counter()
+            for _ in range(500):
+                step()
+            samples[name].append((time.perf_counter() - start) / 500 * 1e6)
+    base = statistics.median(samples["plain torch"])
+    for name, values in samples.items():
+        median = statistics.median(values)
+        print(f"{name:16s} {median:7.0f} us/update   x{median / base:.2f} of plain torch")
+
+
+if __name__ == "__main__":
+    main()
