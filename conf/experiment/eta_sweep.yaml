@@ -14,8 +14,9 @@ hydra:
     dir: results/runs/eta_sweep
     subdir: ${env.name}/normalize_advantage=${method.normalize_advantage}/${method.name}/eta=${eta}/seed=${seed}
   sweeper:
+    # Seed outermost: an interrupted sweep has whole grids for the seeds it finished.
     params:
+      seed: 0,1,2
       env: cartpole,lunarlander
       +arm: dpg-eta0.01,dpg-eta0.1,dpg-eta0.3,dpg-eta1,dpg-eta3,dpg-eta10,dpg-eta30,dpg-eta100,reinforce
       method.normalize_advantage: false,true
-      seed: 0,1,2
