@@ -4,6 +4,7 @@ summary.json, atomic checkpoints, optional TensorBoard events, and progress outp
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -101,8 +102,6 @@ def _format(value):
 
 
 def _csv_text(columns: list[str], rows: list[dict]) -> str:
-    import io
-
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\r\n")
     writer.writeheader()
