@@ -33,6 +33,16 @@ def _positive(key: str, value, integer: bool = False) -> None:
         raise ConfigError(f"{key}={value!r} is not allowed: must be {what}")
 
 
+def _non_negative_int(key: str, value) -> None:
+    if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
+        raise ConfigError(f"{key}={value!r} is not allowed: must be an integer >= 0")
+
+
+def _unit_interval(key: str, value) -> None:
+    if not (_number(value) and 0 <= value <= 1):
+        raise ConfigError(f"{key}={value!r} is not allowed: must be a number in [0, 1]")
+
+
 def _choice(key: str, value, allowed) -> None:
     if value not in allowed:
         names = ", ".join(str(a).lower() if isinstance(a, bool) else str(a) for a in allowed)
@@ -52,8 +62,7 @@ def validate(cfg: DictConfig) -> None:
     _positive("eta", cfg.eta)
     if cfg.episodes is not None:
         _positive("episodes", cfg.episodes, integer=True)
-    if not isinstance(cfg.seed, Integral) or isinstance(cfg.seed, bool) or cfg.seed < 0:
-        raise ConfigError(f"seed={cfg.seed!r} is not allowed: must be a non-negative integer")
+    _non_negative_int("seed", cfg.seed)
     _positive("episodes_per_batch", cfg.episodes_per_batch, integer=True)
     _positive("threads", cfg.threads, integer=True)
     _choice("collector", cfg.collector, ("fast", "torchrl"))
@@ -61,16 +70,14 @@ def validate(cfg: DictConfig) -> None:
     _choice("logger", cfg.logger, ("csv", "tensorboard"))
     _choice("resume", cfg.resume, RESUME_MODES)
     _choice("progress", cfg.progress, (True, False))
-    if not isinstance(cfg.checkpoint_every, Integral) or isinstance(cfg.checkpoint_every, bool) or cfg.checkpoint_every < 0:
-        raise ConfigError(f"checkpoint_every={cfg.checkpoint_every!r} is not allowed: must be an integer >= 0")
+    _non_negative_int("checkpoint_every", cfg.checkpoint_every)
 
     env = cfg.env
     _positive("env.episodes", env.episodes, integer=True)
     _positive("env.hidden", env.hidden, integer=True)
     _positive("env.lr_policy", env.lr_policy)
     _positive("env.lr_value", env.lr_value)
-    if not (_number(env.gamma) and 0 <= env.gamma <= 1):
-        raise ConfigError(f"env.gamma={env.gamma!r} is not allowed: must be a number in [0, 1]")
+    _unit_interval("env.gamma", env.gamma)
     _choice("env.reward_shaping", env.reward_shaping, REWARD_SHAPINGS)
     if env.reward_shaping != "none" and env.id not in SHAPED_ENV_IDS:
         raise ConfigError(
@@ -91,18 +98,14 @@ def validate(cfg: DictConfig) -> None:
     else:
         _choice("method.loss_function", method.loss_function, ("l1", "l2", "smooth_l1"))
         _positive("method.target_update_episodes", method.target_update_episodes, integer=True)
-        if not isinstance(method.learning_starts, Integral) or method.learning_starts < 0:
-            raise ConfigError(f"method.learning_starts={method.learning_starts!r} is not allowed: must be an integer >= 0")
-        eps = method.epsilon
+        _non_negative_int("method.learning_starts", method.learning_starts)
         for key in ("start", "end", "decay"):
-            if not (_number(eps[key]) and 0 <= eps[key] <= 1):
-                raise ConfigError(f"method.epsilon.{key}={eps[key]!r} is not allowed: must be a number in [0, 1]")
+            _unit_interval(f"method.epsilon.{key}", method.epsilon[key])
         _positive("buffer.size", cfg.buffer.size, integer=True)
         _positive("buffer.batch_size", cfg.buffer.batch_size, integer=True)
         _choice("buffer.prioritized", cfg.buffer.prioritized, (True, False))
         for key in ("alpha", "beta"):
-            if not (_number(cfg.buffer[key]) and 0 <= cfg.buffer[key] <= 1):
-                raise ConfigError(f"buffer.{key}={cfg.buffer[key]!r} is not allowed: must be a number in [0, 1]")
+            _unit_interval(f"buffer.{key}", cfg.buffer[key])
 
     task = _task(env.id)
     if task["n_actions"] is None:
