@@ -193,3 +193,28 @@ def test_prioritized_transition_buffer_round_trip():
     before = buffer._buffer._sampler._sum_tree.query(0, 50)
     buffer.update_priority(batch)
     assert buffer._buffer._sampler._sum_tree.query(0, 50) != pytest.approx(before)
+
+
+def test_dqn_learner_logs_the_loss_of_every_update_and_diagnostics_of_one_in_k():
+    from torchrl_delight.train_dqn import Learner
+
+    torch.manual_seed(0)
+    loss = DelightDQNLoss(make_q_network(4, 2, 16), double_dqn=True, delay_value=True)
+    loss.make_value_estimator(gamma=0.99)
+    buffer = TransitionBuffer(100, 4)
+    for i in range(40):
+        buffer.add(np.random.randn(4).astype(np.float32), i % 2, 1.0, np.random.randn(4).astype(np.float32), i % 9 == 8, False)
+    seen = []
+    loss.register_forward_hook(lambda module, args, out: seen.append(out.detach().clone()))
+    learner = Learner(loss, torch.optim.SGD(loss.parameters(), lr=1e-3), buffer, batch_size=8, learning_starts=10,
+                      diagnostics_every=3)
+    for _ in range(7):
+        learner.step()
+    means = learner.episode_means()
+    diagnosed = [out for out in seen if "gate_mean" in out.keys()]
+    assert means["updates"] == len(seen) == 7 and len(diagnosed) == 3  # updates 0, 3 and 6
+    assert means["loss"] == pytest.approx(torch.stack([out["loss"] for out in seen]).mean().item())
+    for key in loss.diagnostic_keys:
+        assert means[key] == pytest.approx(torch.stack([out[key] for out in diagnosed]).mean().item())
+    learner.reset_episode()
+    assert learner.episode_means() == {"updates": 0}

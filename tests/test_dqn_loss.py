@@ -201,6 +201,7 @@ def test_optimizer_step_changes_parameters():
         ({"eta": float("inf")}, "eta must be a finite positive number, got inf"),
         ({"gate": "Sigmoid"}, "gate must be one of sigmoid, hard, none; got 'Sigmoid'"),
         ({"threshold": "0"}, "threshold must be a finite number, got '0'"),
+        ({"diagnostics": 1}, "diagnostics must be True or False, got 1"),
     ],
 )
 def test_bad_construction_arguments(kwargs, message):
@@ -249,3 +250,25 @@ def test_set_keys_reads_custom_action_reward_and_priority_keys():
     torch.testing.assert_close(custom(renamed)["loss"], plain(batch)["loss"])
     torch.testing.assert_close(renamed["prio"], batch["td_error"])
     assert "act" in custom.in_keys and ("next", "rew") in custom.in_keys
+
+
+@pytest.mark.parametrize("path", ["plain", "tensordict"])
+def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
+    network = q_actor()
+    with_diagnostics = build(DelightDQNLoss, network, double_dqn=True)
+    without = build(DelightDQNLoss, copy.deepcopy(network), double_dqn=True, diagnostics=False)
+    if path == "tensordict":
+        with_diagnostics._plain_q = without._plain_q = None  # force the general TensorDict route
+    batch = transitions(batch=32, one_hot=False)
+    first, second = batch.clone(), batch.clone()
+    out_with, out_without = with_diagnostics(first), without(second)
+    assert set(out_with.keys()) == set(with_diagnostics.out_keys) == {"loss", *DelightDQNLoss.diagnostic_keys}
+    assert list(out_without.keys()) == without.out_keys == ["loss"]
+    torch.testing.assert_close(out_with["loss"], out_without["loss"])
+    torch.testing.assert_close(first["td_error"], second["td_error"])
+    out_with["loss"].backward()
+    out_without["loss"].backward()
+    for a, b in zip(with_diagnostics.parameters(), without.parameters()):
+        torch.testing.assert_close(a.grad, b.grad)
+    without.diagnostics = True  # switched per call, as a training loop that logs some updates does
+    assert set(without(batch.clone()).keys()) == set(out_with.keys())

@@ -206,6 +206,7 @@ def test_continuous_actions_with_surprisal_clip():
         ({"gate": "relu"}, "gate must be one of sigmoid, hard, none; got 'relu'"),
         ({"threshold": float("nan")}, "threshold must be a finite number, got nan"),
         ({"surprisal_clip": -1.0}, "surprisal_clip must be None or a finite positive number, got -1.0"),
+        ({"diagnostics": "yes"}, "diagnostics must be True or False, got 'yes'"),
     ],
 )
 def test_bad_construction_arguments(kwargs, message):
@@ -237,3 +238,15 @@ def test_called_with_plain_tensors_returns_out_keys_in_order():
     )
     assert len(result) == len(loss.out_keys) == 7
     assert isinstance(loss(batch), TensorDict)
+
+
+def test_diagnostics_off_returns_only_the_losses_and_the_same_values():
+    batch = with_advantage(transitions(batch=8))
+    with_diagnostics = DelightReinforceLoss(discrete_actor(), critic())
+    without = copy.deepcopy(with_diagnostics)
+    without.diagnostics = False
+    out_with, out_without = with_diagnostics(batch.clone()), without(batch.clone())
+    assert list(out_without.keys()) == without.out_keys == ["loss_actor", "loss_value"]
+    assert len(with_diagnostics.out_keys) == 7 and set(with_diagnostics.out_keys) <= set(out_with.keys())
+    for key in without.out_keys:
+        torch.testing.assert_close(out_with[key], out_without[key])

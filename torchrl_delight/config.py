@@ -99,6 +99,7 @@ def validate(cfg: DictConfig) -> None:
         _choice("method.loss_function", method.loss_function, ("l1", "l2", "smooth_l1"))
         _positive("method.target_update_episodes", method.target_update_episodes, integer=True)
         _non_negative_int("method.learning_starts", method.learning_starts)
+        _positive("method.diagnostics_every", method.diagnostics_every, integer=True)
         for key in ("start", "end", "decay"):
             _unit_interval(f"method.epsilon.{key}", method.epsilon[key])
         _positive("buffer.size", cfg.buffer.size, integer=True)

@@ -14,7 +14,7 @@ from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings
+from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings, loss_output
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 
@@ -47,6 +47,9 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         eta (float): gate temperature, finite and positive. Defaults to 1.
         gate (str): ``"sigmoid"``, ``"hard"`` or ``"none"`` (plain DQN).
         threshold (float): shift ``lambda`` of the gate. Defaults to 0.
+        diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
+            settable between calls. They cost a few percent of a small network's
+            update, so a training loop may switch them on only for the updates it logs.
         **kwargs: passed to :class:`~torchrl.objectives.DQNLoss`
             (``double_dqn``, ``delay_value``, ``action_space``, ``loss_function``, ...).
 
@@ -94,8 +97,8 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         """
 
     default_keys = _AcceptedKeys
-    # Declared here, not inherited: see DelightReinforceLoss.out_keys.
-    out_keys = ["loss", *DIAGNOSTIC_KEYS, "td_error_abs_mean"]
+    loss_keys = ("loss",)
+    diagnostic_keys = (*DIAGNOSTIC_KEYS, "td_error_abs_mean")
 
     def __init__(
         self,
@@ -104,11 +107,12 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         eta: float = 1.0,
         gate: str = "sigmoid",
         threshold: float = 0.0,
+        diagnostics: bool = True,
         **kwargs,
     ) -> None:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
         super().__init__(value_network, **kwargs)
-        self._init_gate(eta, gate, threshold)
+        self._init_gate(eta, gate, threshold, diagnostics)
         if self.action_space not in ("categorical", "one_hot"):
             raise ValueError(
                 f"action_space must be categorical or one-hot for DelightDQNLoss, got {self.action_space!r}"
@@ -133,20 +137,23 @@ class DelightDQNLoss(GateSettings, DQNLoss):
 
         with torch.no_grad():
             td_error = delta.detach()
-            tensordict.set(self.tensor_keys.priority, (td_error * td_error).unsqueeze(-1))
+            squared = per_sample.detach() if self.loss_function == "l2" else td_error.square()
+            tensordict.set(self.tensor_keys.priority, squared.unsqueeze(-1))
             log_softmax = torch.log_softmax(action_values, dim=-1)
             ell = surprisal(pick(log_softmax))
             td_error_abs = td_error.abs()
             chi = delight(td_error_abs, ell)
             weight = self.gate_weight(chi)
-            entropy = -(log_softmax.exp() * log_softmax).sum(-1)
-            out = gate_diagnostics(weight, chi, ell, entropy=entropy, td_error_abs_mean=td_error_abs)
+            out = {}
+            if self.diagnostics:
+                entropy = -(log_softmax.exp() * log_softmax).sum(-1)
+                out = gate_diagnostics(weight, chi, ell, entropy=entropy, td_error_abs_mean=td_error_abs)
 
         importance = None
         if self.use_prioritized_weights in (True, "auto"):
             importance = tensordict.get(self.tensor_keys.priority_weight, None)
         out["loss"] = self._reduce_loss(weight * per_sample, tensordict=tensordict, weights=importance)
-        return TensorDict(out, batch_size=[])
+        return loss_output(out)
 
     def _td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
         """The value estimator's target ``y`` given the bootstrap value of ``s'``.
@@ -164,7 +171,8 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             terminated = tensordict.get(("next", keys.terminated), None)
             if terminated is None:
                 terminated = tensordict.get(("next", keys.done))
-            return reward + estimator.gamma * (~terminated).to(reward.dtype) * next_value
+            # A terminal transition bootstraps exactly 0, even from a non-finite value.
+            return reward + (estimator.gamma * next_value).masked_fill_(terminated, 0.0)
         return estimator.value_estimate(
             tensordict, target_params=self.target_value_network_params, next_value=next_value
         )
@@ -200,19 +208,6 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             store[attr] = tensor  # a plain (detached) tensor, bypassing Parameter checks
         # Kept out of the module tree: not a submodule, not in state_dict or parameters().
         self.__dict__["_target_copy"] = copy
-        return copy
-        target = self.target_value_network_params.get(prefix)
-        copy = deepcopy(module)
-        for name, tensor in target.flatten_keys(".").items():
-            owner_name, _, attr = name.rpartition(".")
-            owner = copy.get_submodule(owner_name)
-            store = owner._parameters if attr in owner._parameters else owner._buffers
-            store[attr] = tensor  # a plain (detached) tensor, bypassing Parameter checks
-        first = next(iter(target.keys(True, True)))
-        probe_key = prefix + (first if isinstance(first, tuple) else (first,))
-        cached = (copy, probe_key, self.target_value_network_params.get(probe_key))
-        # Kept out of the module tree: not a submodule, not in state_dict or parameters().
-        self.__dict__["_target_copy"] = cached
         return copy
 
     def _apply(self, *args, **kwargs):

@@ -11,7 +11,7 @@ from tensordict.nn import CompositeDistribution, dispatch
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
 
-from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings
+from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings, loss_output
 from torchrl_delight.gate import (
     check_gate_arguments,
     delight,
@@ -57,6 +57,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             depend on the reward scale. Not the paper's method. Defaults to ``False``.
         **kwargs: passed to :class:`~torchrl.objectives.ReinforceLoss`
             (``loss_critic_type``, ``reduction``, ``delay_value``, ``clip_value``, ...).
+        diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
+            settable between calls (``loss.diagnostics = False``).
 
     The output holds ``loss_actor`` and ``loss_value`` as ``ReinforceLoss`` does,
     and detached diagnostics: ``gate_mean``, ``gate_kept_fraction`` (share of
@@ -100,9 +102,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         """
 
     default_keys = _AcceptedKeys
-    # Declared here, not inherited: tensordict.nn turns a class-level out_keys list
-    # into a property only for the class being instantiated.
-    out_keys = ["loss_actor", "loss_value", *DIAGNOSTIC_KEYS]
+    loss_keys = ("loss_actor", "loss_value")
+    diagnostic_keys = DIAGNOSTIC_KEYS
 
     def __init__(
         self,
@@ -114,11 +115,12 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         threshold: float = 0.0,
         surprisal_clip: float | None = None,
         normalize_advantage: bool = False,
+        diagnostics: bool = True,
         **kwargs,
     ) -> None:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip)
         super().__init__(actor_network, critic_network, **kwargs)
-        self._init_gate(eta, gate, threshold)
+        self._init_gate(eta, gate, threshold, diagnostics)
         self.surprisal_clip = surprisal_clip
         self.normalize_advantage = bool(normalize_advantage)
 
@@ -142,9 +144,10 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         out = {name: self._reduce_loss(value, tensordict).squeeze(-1) for name, value in losses.items()}
         if value_clip_fraction is not None:
             out["value_clip_fraction"] = value_clip_fraction
-        out.update(gate_diagnostics(weight, chi, ell, mask))
-        out["entropy"] = _mean_entropy(entropy, mask)
-        return TensorDict(out, batch_size=[])
+        if self.diagnostics:
+            out.update(gate_diagnostics(weight, chi, ell, mask))
+            out["entropy"] = _mean_entropy(entropy, mask)
+        return loss_output(out)
 
     def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
         # As in ReinforceLoss: an advantage already in the batch is reused.

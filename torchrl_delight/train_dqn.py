@@ -37,36 +37,52 @@ def make_runner(cfg: DictConfig, policy: EpsilonGreedy):
 
 
 class Learner:
-    """One gradient step per env step once the buffer holds ``learning_starts`` transitions."""
+    """One gradient step per env step once the buffer holds ``learning_starts`` transitions.
 
-    def __init__(self, loss, optimizer, buffer, batch_size: int, learning_starts: int):
+    The loss is logged from every update; the gate diagnostics from one update in
+    ``diagnostics_every`` (the first of each episode included), which is how often
+    the loss computes them.
+    """
+
+    def __init__(self, loss, optimizer, buffer, batch_size: int, learning_starts: int, diagnostics_every: int = 1):
         self.loss, self.optimizer, self.buffer = loss, optimizer, buffer
         self.batch_size, self.learning_starts = batch_size, learning_starts
+        self.diagnostics_every = diagnostics_every
         self.reset_episode()
 
+    @property
+    def updates(self) -> int:
+        return len(self._losses)
+
     def reset_episode(self) -> None:
-        self._sums, self._names, self.updates = None, None, 0
+        self._losses, self._diagnostic_sums, self._diagnosed = [], None, 0
 
     def step(self) -> None:
         if len(self.buffer) < self.learning_starts:
             return
         batch = self.buffer.sample(self.batch_size)
+        self.loss.diagnostics = diagnose = self.updates % self.diagnostics_every == 0
         out = self.loss(batch)
+        loss = out["loss"]
         clear_grads(self.optimizer)
-        out["loss"].backward()
+        loss.backward()
         self.optimizer.step()
         self.buffer.update_priority(batch)
-        values = torch.stack(tuple(out.values())).detach()  # one stack: every output is a scalar
-        if self._sums is None:
-            self._sums, self._names = values, list(out.keys())
-        else:
-            self._sums += values
-        self.updates += 1
+        self._losses.append(loss.detach())
+        if diagnose:
+            values = torch.stack([out[key] for key in self.loss.diagnostic_keys])  # one stack: all scalars
+            self._diagnostic_sums = values if self._diagnostic_sums is None else self._diagnostic_sums + values
+            self._diagnosed += 1
 
     def episode_means(self) -> dict:
         if not self.updates:
             return {"updates": 0}  # before learning starts: the loss columns stay empty (nan)
-        return {**dict(zip(self._names, (self._sums / self.updates).tolist())), "updates": self.updates}
+        means = (self._diagnostic_sums / self._diagnosed).tolist()
+        return {
+            "loss": torch.stack(self._losses).mean().item(),
+            **dict(zip(self.loss.diagnostic_keys, means)),
+            "updates": self.updates,
+        }
 
 
 def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
@@ -82,7 +98,9 @@ def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
     )
     policy = EpsilonGreedy(q_module(q_network), task["n_actions"])
     runner = make_runner(cfg, policy)
-    learner = Learner(loss, optimizer, buffer, cfg.buffer.batch_size, method.learning_starts)
+    learner = Learner(
+        loss, optimizer, buffer, cfg.buffer.batch_size, method.learning_starts, method.diagnostics_every
+    )
     parts = {"loss": loss, "optimizer": optimizer, "buffer": buffer, "runner": runner}
     book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), parts)
     book.open(tensorboard)  # restores the parts from the checkpoint when resuming

@@ -7,6 +7,7 @@ double_dqn: true
 loss_function: l2
 target_update_episodes: 10   # hard copy of the online network every 10 episodes
 learning_starts: 1000        # env steps of experience before the first update
+diagnostics_every: 10        # updates between gate diagnostics (the loss is logged from every update)
 epsilon:                     # per episode: max(end, start * decay ** episode)
   start: 1.0
   end: 0.01
