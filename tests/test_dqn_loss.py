@@ -35,15 +35,20 @@ def test_no_gate_reproduces_dqn_loss(double_dqn, delay_value):
     if delay_value:
         perturb_target(vanilla)
         gated.target_value_network_params.update(vanilla.target_value_network_params.clone())
-    batch = transitions(batch=32, one_hot=False)
-    batch_vanilla, batch_gated = batch.clone(), batch.clone()
-    out_vanilla, out_gated = vanilla(batch_vanilla), gated(batch_gated)
-    torch.testing.assert_close(out_gated["loss"], out_vanilla["loss"])
-    torch.testing.assert_close(batch_gated["td_error"], batch_vanilla["td_error"])
-    out_vanilla["loss"].backward()
-    out_gated["loss"].backward()
-    for a, b in zip(vanilla.parameters(), gated.parameters()):
+    assert_same_update(gated, vanilla, transitions(batch=32, one_hot=False))
+
+
+def assert_same_update(loss, reference, batch):
+    """Both losses on copies of ``batch`` give the same loss, priorities and gradients; returns both outputs."""
+    mine, theirs = batch.clone(), batch.clone()
+    out, out_reference = loss(mine), reference(theirs)
+    torch.testing.assert_close(out["loss"], out_reference["loss"])
+    torch.testing.assert_close(mine["td_error"], theirs["td_error"])
+    out["loss"].backward()
+    out_reference["loss"].backward()
+    for a, b in zip(loss.parameters(), reference.parameters()):
         torch.testing.assert_close(a.grad, b.grad)
+    return out, out_reference
 
 
 def hand_loss(loss, batch, eta, double_dqn):
@@ -260,15 +265,8 @@ def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
     if path == "tensordict":
         with_diagnostics._plain_q = without._plain_q = None  # force the general TensorDict route
     batch = transitions(batch=32, one_hot=False)
-    first, second = batch.clone(), batch.clone()
-    out_with, out_without = with_diagnostics(first), without(second)
+    out_without, out_with = assert_same_update(without, with_diagnostics, batch)
     assert set(out_with.keys()) == set(with_diagnostics.out_keys) == {"loss", *DelightDQNLoss.diagnostic_keys}
     assert list(out_without.keys()) == without.out_keys == ["loss"]
-    torch.testing.assert_close(out_with["loss"], out_without["loss"])
-    torch.testing.assert_close(first["td_error"], second["td_error"])
-    out_with["loss"].backward()
-    out_without["loss"].backward()
-    for a, b in zip(with_diagnostics.parameters(), without.parameters()):
-        torch.testing.assert_close(a.grad, b.grad)
     without.diagnostics = True  # switched per call, as a training loop that logs some updates does
     assert set(without(batch.clone()).keys()) == set(out_with.keys())
