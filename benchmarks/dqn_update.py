@@ -2,8 +2,9 @@
 
     python benchmarks/dqn_update.py
 
-TorchRL's ``DQNLoss``, ``DelightDQNLoss`` and the same math in plain torch, alternated,
-7 rounds of 500 updates; prints medians in microseconds and ratios to plain torch.
+TorchRL's ``DQNLoss``, ``DelightDQNLoss`` (with and without its diagnostics) and the
+same math in plain torch, alternated, 7 rounds of 500 updates; prints medians in
+microseconds and ratios to plain torch.
 """
 
 from __future__ import annotations
@@ -50,9 +51,9 @@ def net() -> nn.Module:
     return nn.Sequential(nn.Linear(4, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 2))
 
 
-def torchrl_step(loss_class):
+def torchrl_step(loss_class, **kwargs):
     loss = loss_class(QValueActor(net(), in_keys=["observation"], spec=Categorical(2)),
-                      double_dqn=True, delay_value=True, action_space="categorical")
+                      double_dqn=True, delay_value=True, action_space="categorical", **kwargs)
     loss.make_value_estimator(gamma=GAMMA)
     optimizer = torch.optim.Adam(loss.parameters(), lr=1e-3)
     data = batch()
@@ -92,7 +93,12 @@ def plain_step():
 
 def main() -> None:
     torch.set_num_threads(1)
-    steps = {"plain torch": plain_step(), "DelightDQNLoss": torchrl_step(DelightDQNLoss), "TorchRL DQNLoss": torchrl_step(DQNLoss)}
+    steps = {
+        "plain torch": plain_step(),
+        "DelightDQNLoss": torchrl_step(DelightDQNLoss),
+        "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
+        "TorchRL DQNLoss": torchrl_step(DQNLoss),
+    }
     samples = {name: [] for name in steps}
     for _ in range(7):
         for name, step in steps.items():

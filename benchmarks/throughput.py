@@ -35,7 +35,9 @@ import plain_pg  # noqa: E402
 from torchrl_delight.app import run  # noqa: E402
 from torchrl_delight.runlog import read_metrics  # noqa: E402
 
-FULL = {"pg_episodes": 400, "dqn_episodes": 150, "pg16_episodes": 1600, "sweep_episodes": 2000, "learning_starts": 1000}
+# DQN runs 300 episodes (about 30k env steps, half a minute): shorter runs here vary
+# by +-20% from one to the next.
+FULL = {"pg_episodes": 400, "dqn_episodes": 300, "pg16_episodes": 1600, "sweep_episodes": 2000, "learning_starts": 1000}
 QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_episodes": 10, "learning_starts": 100}
 
 
@@ -141,7 +143,9 @@ def main(argv=None) -> dict:
         "medians": medians,
         "contests": [
             {"contest": title, "ratio": medians[ours] / medians[base], "target": target,
-             "pipeline": medians[ours], "baseline": medians[base]}
+             "pipeline": medians[ours], "baseline": medians[base],
+             # each repeat's pipeline over the baseline measured next to it: the spread
+             "repeat_ratios": [a / b for a, b in zip(samples[ours], samples[base])]}
             for title, ours, base, target in CONTESTS
         ],
         "units": "env steps/s (sweeps: episodes/s of the whole sweep)",

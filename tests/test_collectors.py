@@ -16,7 +16,8 @@ from torchrl_delight.collectors import (
     TorchRLTransitionRunner,
     episode_stats,
 )
-from torchrl_delight.envs import RewardShaping, make_torchrl_env, shaped_reward, terrain_height
+from torchrl_delight.envs import shaped_reward, terrain_height
+from torchrl_delight.transforms import RewardShaping, make_torchrl_env
 from torchrl_delight.models import logits_module, make_actor, make_critic, make_q_network, q_module
 from torchrl_delight.replay import PrioritizedTransitionBuffer, TransitionBuffer
 from training import train_in_process

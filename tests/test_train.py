@@ -155,6 +155,19 @@ def test_bad_input_is_refused_before_anything_runs(argv, message):
     assert str(info.value).startswith(message)
 
 
+def test_checking_a_command_line_imports_no_torch():
+    # train.py imports only torch-free modules until a run starts, so a bad value is
+    # reported without waiting for torch and TorchRL to load.
+    code = (
+        "import sys, train; from torchrl_delight.cli import check_command_line; "
+        "check_command_line(['env=acrobot', 'method=dqn', 'hydra.run.dir=/nonexistent/x'], train.CONFIG_DIR); "
+        "print([m for m in ('torch', 'torchrl', 'tensordict') if m in sys.modules])"
+    )
+    result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
+
+
 @pytest.mark.parametrize("argv, message", [BAD_INPUTS[0], BAD_INPUTS[4], BAD_INPUTS[10], BAD_INPUTS[-1]])
 def test_bad_input_command_prints_one_line_and_writes_nothing(tmp_path, argv, message):
     run_dir = tmp_path / "run"

@@ -1,24 +1,37 @@
-"""Delight-gated losses for TorchRL (Osband 2026, "Delightful Policy Gradient")."""
+"""Delight-gated losses for TorchRL (Osband 2026, "Delightful Policy Gradient").
 
-from torchrl_delight.dqn import DelightDQNLoss
-from torchrl_delight.gate import (
-    GATE_KINDS,
-    check_gate_arguments,
-    delight,
-    delight_gate,
-    gate_diagnostics,
-    surprisal,
-)
-from torchrl_delight.reinforce import DelightReinforceLoss
+The names below are imported on first use, so that ``train.py``'s command-line
+check (which imports only the package's torch-free modules) answers in a fraction
+of a second instead of waiting for torch and TorchRL.
+"""
 
-__all__ = [
-    "DelightDQNLoss",
-    "DelightReinforceLoss",
-    "GATE_KINDS",
-    "check_gate_arguments",
-    "delight",
-    "delight_gate",
-    "gate_diagnostics",
-    "surprisal",
-]
+from __future__ import annotations
+
+import importlib
+
+_HOMES = {
+    "DelightDQNLoss": "torchrl_delight.dqn",
+    "DelightReinforceLoss": "torchrl_delight.reinforce",
+    "GATE_KINDS": "torchrl_delight.arguments",
+    "check_gate_arguments": "torchrl_delight.arguments",
+    "delight": "torchrl_delight.gate",
+    "delight_gate": "torchrl_delight.gate",
+    "gate_diagnostics": "torchrl_delight.gate",
+    "surprisal": "torchrl_delight.gate",
+}
+
+__all__ = list(_HOMES)
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'torchrl_delight' has no attribute {name!r}")
+    value = getattr(importlib.import_module(home), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

@@ -20,7 +20,8 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
-from torchrl_delight.envs import env_rng_state, make_gym_env, make_torchrl_env, set_env_rng_state, shaped_reward
+from torchrl_delight.envs import env_rng_state, make_gym_env, set_env_rng_state, shaped_reward
+from torchrl_delight.transforms import make_torchrl_env
 from torchrl_delight.replay import nested_tensordict
 
 # Seeds of the environments of one run: env i starts from seed + ENV_SEED_STRIDE * i.

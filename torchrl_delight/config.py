@@ -10,7 +10,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from torchrl_delight.envs import REWARD_SHAPINGS, describe
-from torchrl_delight.gate import GATE_KINDS
+from torchrl_delight.arguments import GATE_KINDS, is_real_number
 from torchrl_delight.runlog import CHECKPOINT_FILE, METRICS_FILE, read_summary
 
 FAMILIES = ("pg", "dqn")
@@ -20,10 +20,6 @@ SHAPED_ENV_IDS = ("MountainCar-v0",)
 
 class ConfigError(ValueError):
     """A config value that train.py refuses, with a one-line message."""
-
-
-def _number(value) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool)
 
 
 def _positive(key: str, value, integer: bool = False) -> None:
@@ -39,7 +35,7 @@ def _non_negative_int(key: str, value) -> None:
 
 
 def _unit_interval(key: str, value) -> None:
-    if not (_number(value) and 0 <= value <= 1):
+    if not (is_real_number(value) and 0 <= value <= 1):
         raise ConfigError(f"{key}={value!r} is not allowed: must be a number in [0, 1]")
 
 
@@ -88,7 +84,7 @@ def validate(cfg: DictConfig) -> None:
     method = cfg.method
     _choice("method.family", method.family, FAMILIES)
     _choice("method.gate", method.gate, GATE_KINDS)
-    if not (_number(method.threshold) and math.isfinite(method.threshold)):
+    if not (is_real_number(method.threshold) and math.isfinite(method.threshold)):
         raise ConfigError(f"method.threshold={method.threshold!r} is not allowed: must be a finite number")
     if method.family == "pg":
         _choice("method.normalize_advantage", method.normalize_advantage, (True, False))

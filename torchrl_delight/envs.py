@@ -1,15 +1,14 @@
-"""Environments: plain Gymnasium for the fast path, TorchRL's GymEnv for ``collector=torchrl``,
-and the study's MountainCar reward shaping, one function shared by both."""
+"""Environments: plain Gymnasium for the fast path, and the study's MountainCar reward
+shaping as one function (its TorchRL transform is in :mod:`torchrl_delight.transforms`).
+
+Only Gymnasium and NumPy are imported here: ``train.py`` checks a command line with
+:func:`describe` before any run starts, and must not wait for torch to do so.
+"""
 
 from __future__ import annotations
 
-
 import gymnasium as gym
 import numpy as np
-import torch
-from tensordict import TensorDictBase
-from torchrl.data import Unbounded
-from torchrl.envs import GymEnv, Transform, TransformedEnv
 
 # The study's section 4.4 variants; "none" leaves the task's reward as it is.
 REWARD_SHAPINGS = ("none", "speed", "speed_height", "speed_height_goal")
@@ -18,8 +17,9 @@ GOAL_BONUS = 100.0
 
 def terrain_height(x):
     """MountainCar's height profile rescaled to [0.1, 1]: ``0.45 sin(3x) + 0.55``."""
-    sin = torch.sin if isinstance(x, torch.Tensor) else np.sin
-    return 0.45 * sin(3 * x) + 0.55
+    # A tensor (the TorchRL transform) has its own sin; floats and arrays use NumPy's.
+    angle = 3 * x
+    return 0.45 * (angle.sin() if hasattr(angle, "sin") else np.sin(angle)) + 0.55
 
 
 def shaped_reward(variant: str, reward, next_observation, terminated):
@@ -41,48 +41,9 @@ def shaped_reward(variant: str, reward, next_observation, terminated):
     raise ValueError(f"reward_shaping must be one of {', '.join(REWARD_SHAPINGS)}; got {variant!r}")
 
 
-class RewardShaping(Transform):
-    """:func:`shaped_reward` as a TorchRL transform; the task's reward is kept as ``true_reward``."""
-
-    def __init__(self, variant: str):
-        if variant not in REWARD_SHAPINGS:
-            raise ValueError(f"reward_shaping must be one of {', '.join(REWARD_SHAPINGS)}; got {variant!r}")
-        super().__init__(in_keys=["reward"], out_keys=["reward"])
-        self.variant = variant
-
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        reward = next_tensordict.get("reward")
-        next_tensordict.set("true_reward", reward.clone())
-        observation = next_tensordict.get("observation")
-        terminated = next_tensordict.get("terminated").to(reward.dtype)
-        shaped = shaped_reward(self.variant, reward.squeeze(-1), observation, terminated.squeeze(-1))
-        next_tensordict.set("reward", shaped.unsqueeze(-1).to(reward.dtype))
-        return next_tensordict
-
-    def transform_observation_spec(self, observation_spec):
-        return observation_spec
-
-    def transform_reward_spec(self, reward_spec):
-        return reward_spec
-
-    def transform_output_spec(self, output_spec):
-        output_spec = super().transform_output_spec(output_spec)
-        reward_spec = output_spec["full_reward_spec"]["reward"]
-        # A reward entry, so step_mdp does not carry it into the next step's root.
-        output_spec["full_reward_spec"]["true_reward"] = Unbounded(
-            shape=reward_spec.shape, dtype=reward_spec.dtype, device=reward_spec.device
-        )
-        return output_spec
-
-
 def make_gym_env(env_id: str) -> gym.Env:
     # The passive checker validates every step; the fast path does not need it.
     return gym.make(env_id, disable_env_checker=True)
-
-
-def make_torchrl_env(env_id: str, reward_shaping: str = "none") -> TransformedEnv:
-    env = GymEnv(env_id, categorical_action_encoding=True)
-    return TransformedEnv(env, RewardShaping(reward_shaping))
 
 
 def describe(env_id: str) -> dict:
@@ -107,12 +68,4 @@ def set_env_rng_state(env: gym.Env, state: dict) -> None:
     env.unwrapped.np_random.bit_generator.state = state
 
 
-__all__ = [
-    "REWARD_SHAPINGS",
-    "RewardShaping",
-    "describe",
-    "make_gym_env",
-    "make_torchrl_env",
-    "shaped_reward",
-    "terrain_height",
-]
+__all__ = ["REWARD_SHAPINGS", "describe", "make_gym_env", "shaped_reward", "terrain_height"]

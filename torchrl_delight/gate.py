@@ -23,12 +23,9 @@ Example:
 
 from __future__ import annotations
 
-import math
-from numbers import Real
-
 import torch
 
-GATE_KINDS = ("sigmoid", "hard", "none")
+from torchrl_delight.arguments import GATE_KINDS, check_gate_arguments  # noqa: F401 (part of this module's API)
 
 
 def surprisal(log_prob: torch.Tensor, clip: float | None = None) -> torch.Tensor:
@@ -121,29 +118,3 @@ def gate_diagnostics(
         columns = torch.where(mask, columns, torch.zeros_like(columns))
         means = columns.reshape(len(names), -1).sum(-1) / mask.sum().clamp_min(1)
     return dict(zip(names, means.unbind()))
-
-
-def check_gate_arguments(
-    *,
-    eta=1.0,
-    gate: str = "sigmoid",
-    threshold=0.0,
-    surprisal_clip=None,
-) -> None:
-    """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed."""
-    if not _is_real(eta) or not math.isfinite(eta) or eta <= 0:
-        raise ValueError(f"eta must be a finite positive number, got {eta!r}")
-    if gate not in GATE_KINDS:
-        raise ValueError(f"gate must be one of {', '.join(GATE_KINDS)}; got {gate!r}")
-    if not _is_real(threshold) or not math.isfinite(threshold):
-        raise ValueError(f"threshold must be a finite number, got {threshold!r}")
-    if surprisal_clip is not None and (
-        not _is_real(surprisal_clip) or not math.isfinite(surprisal_clip) or surprisal_clip <= 0
-    ):
-        raise ValueError(
-            f"surprisal_clip must be None or a finite positive number, got {surprisal_clip!r}"
-        )
-
-
-def _is_real(value) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool)

@@ -1,5 +1,8 @@
 """What a run leaves behind: metrics.csv (one row per episode, flushed as it goes),
-summary.json, atomic checkpoints, optional TensorBoard events, and progress output."""
+summary.json, atomic file writes (checkpoints use them, see ``training``), and progress output.
+
+No torch here: ``train.py``'s command-line check reads summaries through this module.
+"""
 
 from __future__ import annotations
 
@@ -8,14 +11,12 @@ import io
 import json
 import math
 import os
-import random
 import sys
 import time
 from collections import deque
 from pathlib import Path
 
 import numpy as np
-import torch
 
 METRICS_FILE, SUMMARY_FILE, CHECKPOINT_FILE = "metrics.csv", "summary.json", "checkpoint.pt"
 WINDOW = 50  # the study's mean_50
@@ -126,27 +127,6 @@ def read_summary(run_dir: Path) -> dict | None:
     except (OSError, ValueError):
         return None
     return summary if all(key in summary for key in SUMMARY_KEYS) else None
-
-
-def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
-
-
-def set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
-
-
-def save_checkpoint(run_dir: Path, state: dict) -> None:
-    atomic_write_bytes(Path(run_dir) / CHECKPOINT_FILE, lambda handle: torch.save(state, handle))
-
-
-def load_checkpoint(run_dir: Path) -> dict | None:
-    path = Path(run_dir) / CHECKPOINT_FILE
-    if not path.exists():
-        return None
-    return torch.load(path, weights_only=False)
 
 
 class Progress:

@@ -1,4 +1,4 @@
-"""Pieces both training loops share: seeding, optimizer, losses, run bookkeeping."""
+"""Pieces both training loops share: seeding, optimizer, losses, checkpoints, run bookkeeping."""
 
 from __future__ import annotations
 
@@ -16,16 +16,7 @@ from torchrl.objectives import ValueEstimators
 
 from torchrl_delight.dqn import DelightDQNLoss
 from torchrl_delight.reinforce import DelightReinforceLoss
-from torchrl_delight.runlog import (
-    BASE_COLUMNS,
-    MetricsLog,
-    Progress,
-    load_checkpoint,
-    rng_state,
-    save_checkpoint,
-    set_rng_state,
-    write_summary,
-)
+from torchrl_delight.runlog import BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, atomic_write_bytes, write_summary
 
 
 def seed_everything(seed: int, threads: int) -> None:
@@ -33,6 +24,27 @@ def seed_everything(seed: int, threads: int) -> None:
     torch.manual_seed(seed)
     np.random.seed(seed)
     random.seed(seed)
+
+
+def rng_state() -> dict:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def save_checkpoint(run_dir: Path, state: dict) -> None:
+    atomic_write_bytes(Path(run_dir) / CHECKPOINT_FILE, lambda handle: torch.save(state, handle))
+
+
+def load_checkpoint(run_dir: Path) -> dict | None:
+    path = Path(run_dir) / CHECKPOINT_FILE
+    if not path.exists():
+        return None
+    return torch.load(path, weights_only=False)
 
 
 def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam:
