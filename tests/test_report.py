@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from torchrl_delight.report import bootstrap_ci, find_runs, report
+from torchrl_delight.report import bootstrap_ci, find_runs, report, rolling_mean
 from torchrl_delight.runlog import BASE_COLUMNS
 from training import ROOT, metrics, summary, train_command, train_in_process
 
@@ -104,7 +104,17 @@ def test_eta_sweep_outputs(tmp_path):
     assert entry["vanilla"].mean == pytest.approx(201)
     for name in ("eta_sweep.png", "gate_diagnostics_eta.png"):
         assert (tmp_path / "out" / name).read_bytes().startswith(PNG)
-    assert "| cartpole | standardised | 10 | 271.0 ±" in (tmp_path / "out" / "eta_sweep.md").read_text()
+    table = (tmp_path / "out" / "eta_sweep.md").read_text()
+    row = next(line for line in table.splitlines() if line.startswith("| cartpole | standardised | 10 | 271.0 ±"))
+    cells = [cell.strip() for cell in row.strip("|").split("|")]
+    gate, entropy, vanilla, vanilla_entropy = float(cells[4]), float(cells[5]), cells[6], float(cells[7])
+    assert abs(gate - 0.5) < 0.05 and entropy == vanilla_entropy == 0.6  # the fake runs' late diagnostics
+    assert vanilla.startswith("201.0 ±")
+
+
+def test_rolling_mean_skips_episodes_without_an_update():
+    values = np.array([np.nan, 1.0, np.nan, 3.0, 5.0])
+    np.testing.assert_allclose(rolling_mean(values, 2), [np.nan, 1.0, 1.0, 3.0, 4.0])
 
 
 def test_incomplete_and_unreadable_runs_are_named_and_the_rest_reported(synthetic, tmp_path, capsys):

@@ -7,8 +7,8 @@ Writes, under ``--out``:
   intervals separate (rows at the study's setting: eta = 1, raw advantages);
 - ``eta_sweep.md`` and ``eta_sweep.png`` where runs at several etas exist;
 - ``curves_<task>.png``: mean50 over episodes, gated vs vanilla, mean with a CI band;
-- ``gate_diagnostics.png`` (and ``gate_diagnostics_eta.png``): gate mean and policy
-  entropy over training.
+- ``gate_diagnostics.png`` (and ``gate_diagnostics_eta.png``, per task and advantage
+  setting): gate mean and policy entropy over training, as 50-episode trailing means.
 """
 
 from __future__ import annotations
@@ -33,6 +33,9 @@ METRICS = {
     "mountaincar": ("mean50_length", "Mean50 ep. length", False),
 }
 DEFAULT_METRIC = ("mean50_return", "Mean50 return", True)
+# Diagnostics are read over the same last 50 episodes as mean50, and smoothed over as
+# many in the figures (one update per episode makes them noisy episode to episode).
+LATE_EPISODES = 50
 # The study's Table 3: (task, family) -> (delightful, vanilla).
 STUDY = {
     ("cartpole", "pg"): (479, 490),
@@ -66,6 +69,11 @@ class Run:
 
     def curve(self, column: str) -> np.ndarray:
         return np.array([_float(r.get(column)) for r in self.rows])
+
+    def late_mean(self, column: str, last: int = LATE_EPISODES) -> float:
+        """``column`` averaged over the run's last ``last`` episodes (NaN if never logged)."""
+        tail = self.curve(column)[-last:]
+        return float(np.nanmean(tail)) if np.isfinite(tail).any() else math.nan
 
 
 def _float(value) -> float:
@@ -143,6 +151,17 @@ def curve_band(curves: list[np.ndarray], samples: int = 1000, seed: int = 0):
     picks = rng.integers(0, len(curves), size=(samples, len(curves)))
     means = np.nanmean(stack[picks], axis=1)  # samples x episodes
     return mean, np.nanquantile(means, 0.025, axis=0), np.nanquantile(means, 0.975, axis=0)
+
+
+def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over up to ``window`` episodes, skipping NaNs (episodes without an update)."""
+    finite = np.isfinite(values)
+    sums = np.cumsum(np.where(finite, values, 0.0))
+    counts = np.cumsum(finite)
+    sums[window:] = sums[window:] - sums[:-window]
+    counts[window:] = counts[window:] - counts[:-window]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
 
 
 def metric_of(env: str):
@@ -244,13 +263,27 @@ def eta_grid(runs: list[Run]) -> dict:
     return result
 
 
+def late_diagnostics(runs: list[Run]) -> str:
+    """Seed-averaged gate mean and entropy over the last episodes, as table text."""
+    gate = np.nanmean([r.late_mean("gate_mean") for r in runs])
+    entropy = np.nanmean([r.late_mean("entropy") for r in runs])
+    return f"{gate:.2f} | {entropy:.2f}"
+
+
 def eta_markdown(grid: dict) -> str:
-    lines = ["| Environment | Advantage | eta | Delightful final mean50 | Vanilla (reference) |", "|---|---|---|---|---|"]
+    lines = [
+        f"| Environment | Advantage | eta | Delightful final mean50 | gate_mean, last {LATE_EPISODES} episodes "
+        f"| entropy, last {LATE_EPISODES} | Vanilla final mean50 (reference) | vanilla entropy |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for (env, normalize), entry in sorted(grid.items(), key=lambda item: (_sort_key((item[0][0], "pg", "none", item[0][1])))):
-        vanilla = entry["vanilla"].text() if entry["vanilla"] else "n/a"
+        runs = entry["runs"]
+        vanilla = "n/a | n/a"
+        if entry["vanilla"]:
+            vanilla = f"{entry['vanilla'].text()} | {np.nanmean([r.late_mean('entropy') for r in runs['vanilla']]):.2f}"
         for eta, cell in entry["etas"].items():
             advantage = "standardised" if normalize else "raw"
-            lines.append(f"| {env} | {advantage} | {eta:g} | {cell.text()} | {vanilla} |")
+            lines.append(f"| {env} | {advantage} | {eta:g} | {cell.text()} | {late_diagnostics(runs['etas'][eta])} | {vanilla} |")
     return "\n".join(lines) + "\n"
 
 
@@ -336,19 +369,19 @@ def plot_eta_sweep(grid: dict, out: Path) -> Path | None:
 def plot_diagnostics(runs: list[Run], out: Path, by_eta: bool) -> Path | None:
     """gate_mean and entropy over training for gated runs: per task (eta = 1) or per eta."""
     plt = _pyplot()
-    gated = [r for r in runs if r.gated and not r.normalize]
+    gated = [r for r in runs if r.gated]
     if by_eta:
         groups = defaultdict(list)
         for r in gated:
             if r.family == "pg" and r.shaping == "none":
-                groups[(r.env, r.eta)].append(r)
+                groups[((r.env, r.normalize), r.eta)].append(r)
         if len({eta for _, eta in groups}) < 2:
             return None
-        panels = sorted({env for env, _ in groups}, key=lambda e: _sort_key((e, "pg", "none", False)))
+        panels = sorted({panel for panel, _ in groups}, key=lambda p: _sort_key((p[0], "pg", "none", p[1])))
     else:
         groups = defaultdict(list)
         for r in gated:
-            if math.isclose(r.eta, 1.0):
+            if math.isclose(r.eta, 1.0) and not r.normalize:
                 groups[(r.env, r.family, r.shaping)].append(r)
         if not groups:
             return None
@@ -358,21 +391,21 @@ def plot_diagnostics(runs: list[Run], out: Path, by_eta: bool) -> Path | None:
     for col, panel in enumerate(panels):
         if by_eta:
             keys = sorted(k for k in groups if k[0] == panel)
-            series = [(f"eta={eta:g}", groups[(env, eta)], cmap(i / max(len(keys) - 1, 1))) for i, (env, eta) in enumerate(keys)]
-            title = panel
+            series = [(f"eta={key[1]:g}", groups[key], cmap(i / max(len(keys) - 1, 1))) for i, key in enumerate(keys)]
+            title = f"{panel[0]}, {'standardised' if panel[1] else 'raw'} A"
         else:
             series = [("gated", groups[panel], "tab:blue")]
             title = _row_label(*panel)
         for row, column in enumerate(("gate_mean", "entropy")):
             ax = axes[row][col]
             for name, group, color in series:
-                mean, low, high = curve_band([r.curve(column) for r in group])
+                mean, low, high = curve_band([rolling_mean(r.curve(column), LATE_EPISODES) for r in group])
                 episodes = np.arange(1, len(mean) + 1)
                 ax.plot(episodes, mean, color=color, label=name, linewidth=1)
                 ax.fill_between(episodes, low, high, color=color, alpha=0.2)
             if column == "gate_mean":
                 ax.axhline(0.5, color="gray", linestyle=":", linewidth=1)
-            ax.set_title(f"{title}: {column}")
+            ax.set_title(f"{title}: {column} ({LATE_EPISODES}-episode mean)", fontsize=10)
             ax.set_xlabel("episode")
             if by_eta and row == 0:
                 ax.legend(fontsize=7)
