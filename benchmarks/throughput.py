@@ -1,10 +1,12 @@
 """Env steps per second of train.py's pipelines against hand-written loops.
 
-    python benchmarks/throughput.py            # the README's table (about 20 minutes here)
+    python benchmarks/throughput.py            # the README's table (about 30 minutes here)
     python benchmarks/throughput.py --quick    # a smoke run with tiny budgets
 
 Contenders run in this one process (the multirun contest as commands), alternating,
-``--repeats`` times; each figure is the median, each ratio pipeline / baseline.
+``--repeats`` times (the multirun contest ``--sweep-repeats`` times: it takes several
+minutes a round); the order within a round flips every round, so that neither side
+always runs first. Each figure is the median, each ratio pipeline / baseline.
 Results go to ``benchmarks/results.json``.
 """
 
@@ -115,30 +117,36 @@ CONTESTS = [
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of the in-process contests")
+    parser.add_argument("--sweep-repeats", type=int, default=3, help="rounds of the multirun contest")
     parser.add_argument("--quick", action="store_true", help="tiny budgets: checks the script, not the speed")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     args = parser.parse_args(argv)
-    if args.repeats < 1:
-        parser.error(f"--repeats must be at least 1, got {args.repeats}")
+    for flag, value in (("--repeats", args.repeats), ("--sweep-repeats", args.sweep_repeats)):
+        if value < 1:
+            parser.error(f"{flag} must be at least 1, got {value}")
     budget = QUICK if args.quick else FULL
     torch.set_num_threads(1)
     runs = contenders(budget)
     samples: dict[str, list[float]] = {name: [] for name in [*runs, "sweep_parallel", "sweep_sequential"]}
     with tempfile.TemporaryDirectory() as scratch:
-        for repeat in range(args.repeats):
-            for name, measure in runs.items():
-                samples[name].append(measure())
-                print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
-            for parallel, name in ((False, "sweep_sequential"), (True, "sweep_parallel")):
-                seconds = sweep_seconds(budget, parallel, Path(scratch) / f"{name}-{repeat}")
-                samples[name].append(4 * budget["sweep_episodes"] / seconds)  # whole sweep, episodes/s
-                print(f"repeat {repeat + 1}: {name} {seconds:.1f} s", flush=True)
+        for repeat in range(max(args.repeats, args.sweep_repeats)):
+            flip = (lambda order: order) if repeat % 2 == 0 else (lambda order: order[::-1])
+            if repeat < args.repeats:
+                for name in flip(list(runs)):
+                    samples[name].append(runs[name]())
+                    print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
+            if repeat < args.sweep_repeats:
+                for parallel, name in flip([(False, "sweep_sequential"), (True, "sweep_parallel")]):
+                    seconds = sweep_seconds(budget, parallel, Path(scratch) / f"{name}-{repeat}")
+                    samples[name].append(4 * budget["sweep_episodes"] / seconds)  # whole sweep, episodes/s
+                    print(f"repeat {repeat + 1}: {name} {seconds:.1f} s", flush=True)
     medians = {name: statistics.median(values) for name, values in samples.items()}
     results = {
         "machine": machine(),
         "budget": budget,
         "repeats": args.repeats,
+        "sweep_repeats": args.sweep_repeats,
         "samples": samples,
         "medians": medians,
         "contests": [

@@ -1,0 +1,23 @@
+"""The throughput benchmark runs end to end (tiny budgets: this checks the script, not the speed)."""
+
+import json
+import math
+
+import pytest
+
+from training import ROOT
+
+
+@pytest.mark.slow
+def test_throughput_benchmark_quick_run_writes_every_contest(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import throughput
+
+    out = tmp_path / "results.json"
+    throughput.main(["--quick", "--repeats", "2", "--sweep-repeats", "1", "--out", str(out)])
+    results = json.loads(out.read_text())
+    assert [c["contest"] for c in results["contests"]] == [title for title, *_ in throughput.CONTESTS]
+    assert all(len(results["samples"][name]) == 2 for name in ("plain_pg", "pipeline_pg", "plain_dqn", "pipeline_dqn"))
+    assert len(results["samples"]["sweep_parallel"]) == 1
+    for contest in results["contests"]:
+        assert math.isfinite(contest["ratio"]) and contest["ratio"] > 0
