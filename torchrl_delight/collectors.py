@@ -21,8 +21,8 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
 from torchrl_delight.envs import env_rng_state, make_gym_env, set_env_rng_state, shaped_reward
-from torchrl_delight.transforms import make_torchrl_env
 from torchrl_delight.replay import nested_tensordict
+from torchrl_delight.transforms import make_torchrl_env
 
 # Seeds of the environments of one run: env i starts from seed + ENV_SEED_STRIDE * i.
 ENV_SEED_STRIDE = 10_000

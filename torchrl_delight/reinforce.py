@@ -127,7 +127,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         advantage = self._advantage(tensordict).detach()
-        log_prob, entropy = self._log_prob_and_entropy(tensordict)
+        log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=self.diagnostics)
         if log_prob.shape == advantage.shape[:-1]:
             log_prob = log_prob.unsqueeze(-1)
         mask = self._valid_mask(tensordict, like=log_prob)
@@ -161,7 +161,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             advantage = tensordict.get(self.tensor_keys.advantage)
         return advantage
 
-    def _log_prob_and_entropy(self, tensordict: TensorDictBase):
+    def _log_prob_and_entropy(self, tensordict: TensorDictBase, with_entropy: bool = True):
+        """Log-probabilities of the taken actions, and the policy's entropy (None if not wanted or not defined)."""
         with (
             self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
             if self.functional
@@ -175,6 +176,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         log_prob = dist.log_prob(action)
         if is_tensor_collection(log_prob):
             log_prob = _sum_td_features(log_prob)
+        if not with_entropy:
+            return log_prob, None
         try:
             entropy = dist.entropy()
         except (NotImplementedError, AttributeError, TypeError):

@@ -263,11 +263,9 @@ def eta_grid(runs: list[Run]) -> dict:
     return result
 
 
-def late_diagnostics(runs: list[Run]) -> str:
-    """Seed-averaged gate mean and entropy over the last episodes, as table text."""
-    gate = np.nanmean([r.late_mean("gate_mean") for r in runs])
-    entropy = np.nanmean([r.late_mean("entropy") for r in runs])
-    return f"{gate:.2f} | {entropy:.2f}"
+def late_mean_over(runs: list[Run], column: str) -> float:
+    """``column`` over each run's last episodes, averaged over the runs (seeds)."""
+    return float(np.nanmean([r.late_mean(column) for r in runs]))
 
 
 def eta_markdown(grid: dict) -> str:
@@ -280,10 +278,11 @@ def eta_markdown(grid: dict) -> str:
         runs = entry["runs"]
         vanilla = "n/a | n/a"
         if entry["vanilla"]:
-            vanilla = f"{entry['vanilla'].text()} | {np.nanmean([r.late_mean('entropy') for r in runs['vanilla']]):.2f}"
+            vanilla = f"{entry['vanilla'].text()} | {late_mean_over(runs['vanilla'], 'entropy'):.2f}"
         for eta, cell in entry["etas"].items():
             advantage = "standardised" if normalize else "raw"
-            lines.append(f"| {env} | {advantage} | {eta:g} | {cell.text()} | {late_diagnostics(runs['etas'][eta])} | {vanilla} |")
+            gate, entropy = (late_mean_over(runs["etas"][eta], column) for column in ("gate_mean", "entropy"))
+            lines.append(f"| {env} | {advantage} | {eta:g} | {cell.text()} | {gate:.2f} | {entropy:.2f} | {vanilla} |")
     return "\n".join(lines) + "\n"
 
 

@@ -15,8 +15,8 @@ from torchrl_delight.replay import make_buffer
 from torchrl_delight.training import (
     RunBook,
     clear_grads,
-    fewer_gc_pauses,
     columns_for,
+    fewer_gc_pauses,
     make_adam,
     make_dqn_loss,
     seed_everything,

@@ -12,8 +12,8 @@ from torchrl_delight.models import logits_module, make_actor, make_critic
 from torchrl_delight.training import (
     RunBook,
     clear_grads,
-    fewer_gc_pauses,
     columns_for,
+    fewer_gc_pauses,
     make_adam,
     make_pg_loss,
     seed_everything,
