@@ -10,6 +10,7 @@ every call); "other" is the rest of the run (the loop itself, bookkeeping).
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import tempfile
@@ -25,7 +26,7 @@ import gymnasium  # noqa: E402
 import torch  # noqa: E402
 
 from throughput import pipeline  # noqa: E402
-from torchrl_delight import collectors, dqn, reinforce, replay, runlog, train_dqn, train_pg  # noqa: E402
+from torchrl_delight import collectors, dqn, optim, reinforce, replay, runlog, train_dqn, train_pg  # noqa: E402
 
 SPENT: dict[str, float] = defaultdict(float)
 
@@ -33,6 +34,7 @@ SPENT: dict[str, float] = defaultdict(float)
 def timed(owner, name: str, label: str):
     original = getattr(owner, name)
 
+    @functools.wraps(original)  # keeps marks such as LeanAdam.step's "hooked"
     def wrapper(*args, **kwargs):
         start = time.perf_counter()
         try:
@@ -54,7 +56,7 @@ def instrument() -> None:
     timed(reinforce.DelightReinforceLoss, "forward", "loss forward")
     timed(dqn.DelightDQNLoss, "forward", "loss forward")
     timed(torch.Tensor, "backward", "backward")
-    timed(torch.optim.Adam, "step", "Adam step")
+    timed(optim.LeanAdam, "step", "Adam step")
     timed(runlog.MetricsLog, "log", "metrics.csv row")
     # policy forward inside the episode collector
     original = collectors.FastEpisodeCollector.collect

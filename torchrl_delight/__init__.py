@@ -13,6 +13,7 @@ _HOMES = {
     "DelightDQNLoss": "torchrl_delight.dqn",
     "DelightReinforceLoss": "torchrl_delight.reinforce",
     "GATE_KINDS": "torchrl_delight.arguments",
+    "LeanAdam": "torchrl_delight.optim",
     "check_gate_arguments": "torchrl_delight.arguments",
     "delight": "torchrl_delight.gate",
     "delight_gate": "torchrl_delight.gate",

@@ -61,16 +61,18 @@ class Learner:
         if len(self.buffer) < self.learning_starts:
             return
         batch = self.buffer.sample(self.batch_size)
-        self.loss.diagnostics = diagnose = self.updates % self.diagnostics_every == 0
+        diagnose = self.updates % self.diagnostics_every == 0
+        if diagnose != self.loss.diagnostics:  # nn.Module's __setattr__ is slow enough to matter here
+            self.loss.diagnostics = diagnose
         out = self.loss(batch)
-        loss = out["loss"]
+        loss = out.get("loss")
         clear_grads(self.optimizer)
         loss.backward()
         self.optimizer.step()
         self.buffer.update_priority(batch)
         self._losses.append(loss.detach())
         if diagnose:
-            values = torch.stack([out[key] for key in self.loss.diagnostic_keys])  # one stack: all scalars
+            values = torch.stack([out.get(key) for key in self.loss.diagnostic_keys])  # one stack: all scalars
             self._diagnostic_sums = values if self._diagnostic_sums is None else self._diagnostic_sums + values
             self._diagnosed += 1
 

@@ -15,6 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl.objectives import ValueEstimators
 
 from torchrl_delight.dqn import DelightDQNLoss
+from torchrl_delight.optim import LeanAdam
 from torchrl_delight.reinforce import DelightReinforceLoss
 from torchrl_delight.runlog import BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, atomic_write_bytes, write_summary
 
@@ -48,8 +49,10 @@ def load_checkpoint(run_dir: Path) -> dict | None:
 
 
 def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam:
-    # Fused Adam does one kernel per step instead of one per tensor: ~40% cheaper here.
-    return torch.optim.Adam([{"params": list(p), "lr": lr} for p, lr in groups], fused=fused or None)
+    """Adam over ``(parameters, learning rate)`` groups; fused: :class:`LeanAdam`, else torch's default."""
+    param_groups = [{"params": list(p), "lr": lr} for p, lr in groups]
+    # Fused: one kernel per step for all tensors, called without torch.optim's per-step overhead.
+    return LeanAdam(param_groups) if fused else torch.optim.Adam(param_groups)
 
 
 @contextlib.contextmanager

@@ -1,0 +1,121 @@
+"""LeanAdam: the same optimizer as torch's fused Adam, step for step, with a cheaper step."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch
+from torch import nn
+
+from torchrl_delight import optim as lean_optim
+from torchrl_delight.optim import LeanAdam
+
+
+def small_net(seed: int = 0) -> nn.Module:
+    torch.manual_seed(seed)
+    return nn.Sequential(nn.Linear(4, 16), nn.ReLU(), nn.Linear(16, 2))
+
+
+def groups(net: nn.Module) -> list[dict]:
+    first, second = net[0], net[2]
+    return [
+        {"params": list(first.parameters()), "lr": 3e-3, "weight_decay": 0.1},
+        {"params": list(second.parameters()), "lr": 1e-3, "maximize": True, "betas": (0.8, 0.95)},
+    ]
+
+
+def train(net: nn.Module, optimizer, steps: int, seed: int = 1, freeze_bias_every: int = 0) -> None:
+    generator = torch.Generator().manual_seed(seed)
+    for step in range(steps):
+        x = torch.randn(32, 4, generator=generator)
+        optimizer.zero_grad()
+        net(x).square().mean().backward()
+        if freeze_bias_every and step % freeze_bias_every == 0:
+            net[2].bias.grad = None  # a parameter without a gradient this step is left alone
+        optimizer.step()
+
+
+def same_parameters(a: nn.Module, b: nn.Module) -> bool:
+    return all(torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters()))
+
+
+def test_steps_are_bitwise_those_of_torch_fused_adam():
+    ours_net, torch_net = small_net(), small_net()
+    ours, reference = LeanAdam(groups(ours_net)), torch.optim.Adam(groups(torch_net), fused=True)
+    train(ours_net, ours, 40, freeze_bias_every=3)
+    train(torch_net, reference, 40, freeze_bias_every=3)
+    assert same_parameters(ours_net, torch_net)
+    ours_state, torch_state = ours.state_dict(), reference.state_dict()
+    assert ours_state["param_groups"] == torch_state["param_groups"]
+    for index, entries in torch_state["state"].items():
+        for key, value in entries.items():
+            assert torch.equal(ours_state["state"][index][key], value), (index, key)
+
+
+def test_the_direct_step_runs_after_the_first(monkeypatch):
+    calls = []
+    standard = lean_optim._adam_step
+    monkeypatch.setattr(lean_optim, "_adam_step", lambda *args: calls.append(1) or standard(*args))
+    net = small_net()
+    train(net, LeanAdam(net.parameters()), 5)
+    assert len(calls) == 1  # the first step creates the state; the other four are direct
+
+
+def test_a_learning_rate_changed_between_steps_is_used():
+    ours_net, torch_net = small_net(), small_net()
+    ours, reference = LeanAdam(ours_net.parameters()), torch.optim.Adam(torch_net.parameters(), fused=True)
+    for optimizer in (ours, reference):
+        scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=1, gamma=0.5)
+        net = ours_net if optimizer is ours else torch_net
+        for _ in range(4):
+            train(net, optimizer, 2)
+            scheduler.step()
+    assert same_parameters(ours_net, torch_net)
+
+
+def test_state_moves_between_torch_adam_and_lean_adam():
+    start = small_net()
+    warmed = torch.optim.Adam(start.parameters(), fused=True)
+    train(start, warmed, 10)
+    ours_net, torch_net = copy.deepcopy(start), copy.deepcopy(start)
+    ours = LeanAdam(ours_net.parameters())
+    ours.load_state_dict(copy.deepcopy(warmed.state_dict()))  # load_state_dict keeps the tensors it is given
+    reference = torch.optim.Adam(torch_net.parameters(), fused=True)
+    reference.load_state_dict(copy.deepcopy(warmed.state_dict()))
+    train(ours_net, ours, 10, seed=2)
+    train(torch_net, reference, 10, seed=2)
+    assert same_parameters(ours_net, torch_net)
+
+
+def test_step_hooks_and_closures_still_work():
+    net = small_net()
+    optimizer = LeanAdam(net.parameters())
+    train(net, optimizer, 2)
+    seen = []
+    optimizer.register_step_pre_hook(lambda *args: seen.append("pre"))
+    optimizer.register_step_post_hook(lambda *args: seen.append("post"))
+    train(net, optimizer, 2)
+    assert seen == ["pre", "post", "pre", "post"]
+
+    def closure():
+        optimizer.zero_grad()
+        loss = net(torch.ones(2, 4)).sum()
+        loss.backward()
+        return loss
+
+    assert isinstance(optimizer.step(closure), torch.Tensor)
+
+
+def test_a_group_option_the_direct_step_does_not_cover_falls_back_to_torch():
+    ours_net, torch_net = small_net(), small_net()
+    ours = LeanAdam(ours_net.parameters(), amsgrad=True)
+    reference = torch.optim.Adam(torch_net.parameters(), amsgrad=True, fused=True)
+    train(ours_net, ours, 10)
+    train(torch_net, reference, 10)
+    assert same_parameters(ours_net, torch_net)
+
+
+def test_asking_for_an_unfused_lean_adam_is_refused():
+    with pytest.raises(ValueError, match="always fused; got foreach=True"):
+        LeanAdam(small_net().parameters(), foreach=True)

@@ -1,0 +1,118 @@
+"""Fused Adam with a step that skips ``torch.optim``'s per-call bookkeeping.
+
+For a small network, ``torch.optim.Adam(fused=True).step()`` spends most of its
+time in Python around one fused kernel: the profiling wrapper and hook loops,
+per-parameter state checks, grouping tensors by device and dtype. Inside a DQN
+loop that takes one step per env step, this was the largest single cost of an
+update here (``python benchmarks/profile_steps.py``).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch.optim import Adam, Optimizer
+from torch.optim import optimizer as _optimizer_module
+
+
+class LeanAdam(Adam):
+    """``torch.optim.Adam(fused=True)`` whose ``step()`` calls the fused kernel directly.
+
+    The parameters, state and ``state_dict`` are those of ``torch.optim.Adam`` with
+    ``fused=True``, and every step gives bitwise the same parameters. Where the
+    direct call would skip something, the step is ``Adam``'s own: on the first
+    step (it creates the state), with a closure, with step hooks registered (on this
+    optimizer or globally), under the profiler, with a ``GradScaler``, and for
+    groups using ``amsgrad``, ``capturable``, ``decoupled_weight_decay``, a tensor
+    learning rate, sparse gradients or parameters of mixed devices or dtypes.
+
+    Args:
+        params: parameters or parameter groups, as for ``torch.optim.Adam``.
+        **kwargs: ``torch.optim.Adam``'s options except ``fused`` and ``foreach``.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_delight.optim import LeanAdam
+        >>> net = torch.nn.Linear(4, 2)
+        >>> optimizer = LeanAdam(net.parameters(), lr=1e-3)
+        >>> net(torch.randn(8, 4)).square().mean().backward()
+        >>> optimizer.step()
+        >>> sorted(optimizer.state_dict()["state"][0])
+        ['exp_avg', 'exp_avg_sq', 'step']
+    """
+
+    def __init__(self, params, **kwargs):
+        for option in ("fused", "foreach"):
+            if kwargs.pop(option, None):
+                raise ValueError(f"LeanAdam is always fused; got {option}=True")
+        super().__init__(params, fused=True, **kwargs)
+
+    def step(self, closure=None):
+        work = None if closure is not None else self._direct_work()
+        if work is None:
+            return _adam_step(self, closure)
+        with torch.no_grad():
+            for group, params, grads, exp_avgs, exp_avg_sqs, steps in work:
+                torch._foreach_add_(steps, 1)
+                beta1, beta2 = group["betas"]
+                torch._fused_adam_(
+                    params, grads, exp_avgs, exp_avg_sqs, [], steps,
+                    amsgrad=False, lr=group["lr"], beta1=beta1, beta2=beta2,
+                    weight_decay=group["weight_decay"], eps=group["eps"], maximize=group["maximize"],
+                    grad_scale=None, found_inf=None,
+                )
+        return None
+
+    # Optimizer.__init__ wraps a class's step in its hook-and-profile wrapper unless
+    # it is marked as wrapped; this step runs that wrapper itself when it is needed.
+    step.hooked = True
+
+    def _direct_work(self) -> list | None:
+        """Per group: the tensor lists for the fused kernel, or None where Adam's own step must run."""
+        if (
+            _optimizer_module._global_optimizer_pre_hooks
+            or _optimizer_module._global_optimizer_post_hooks
+            or self._optimizer_step_pre_hooks
+            or self._optimizer_step_post_hooks
+            or getattr(self, "grad_scale", None) is not None
+            or getattr(self, "found_inf", None) is not None
+            or torch.autograd._profiler_enabled()
+        ):
+            return None
+        work, state = [], self.state
+        for group in self.param_groups:
+            if (
+                group["amsgrad"]
+                or group["capturable"]
+                or group["differentiable"]
+                or group["decoupled_weight_decay"]
+                or not group["fused"]
+                or isinstance(group["lr"], torch.Tensor)
+            ):
+                return None
+            params, grads, exp_avgs, exp_avg_sqs, steps = [], [], [], [], []
+            for param in group["params"]:
+                grad = param.grad
+                if grad is None:
+                    continue
+                param_state = state.get(param)
+                if not param_state or grad.is_sparse:
+                    return None
+                params.append(param)
+                grads.append(grad)
+                exp_avgs.append(param_state["exp_avg"])
+                exp_avg_sqs.append(param_state["exp_avg_sq"])
+                steps.append(param_state["step"])
+            if params:
+                device, dtype = params[0].device, params[0].dtype
+                if any(p.device != device or p.dtype != dtype for p in params):
+                    return None
+                work.append((group, params, grads, exp_avgs, exp_avg_sqs, steps))
+        return work
+
+
+def _adam_step(optimizer: Adam, closure):
+    """``torch.optim.Adam``'s step, with the hooks and profiling ``Optimizer`` wraps it in."""
+    step = Adam.step
+    if not getattr(step, "hooked", False):  # Adam.step is wrapped once an Adam has been built
+        step = Optimizer.profile_hook_step(step)
+    return step(optimizer, closure)
