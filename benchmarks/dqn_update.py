@@ -2,9 +2,12 @@
 
     python benchmarks/dqn_update.py
 
-TorchRL's ``DQNLoss``, ``DelightDQNLoss`` (with and without its diagnostics) and the
-same math in plain torch, alternated, 7 rounds of 500 updates; prints medians in
-microseconds and ratios to plain torch.
+The same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it), TorchRL's
+``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
+``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam, and
+``DelightDQNLoss`` without diagnostics with torch's fused Adam and with ``LeanAdam``
+(train.py's update). Alternated, 7 rounds of 500 updates; prints medians in
+microseconds and ratios to the first.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from torchrl.data import Categorical  # noqa: E402
 from torchrl.modules import QValueActor  # noqa: E402
 from torchrl.objectives import DQNLoss  # noqa: E402
 
-from torchrl_delight import DelightDQNLoss  # noqa: E402
+from torchrl_delight import DelightDQNLoss, LeanAdam  # noqa: E402
 
 BATCH, HIDDEN, GAMMA = 64, 128, 0.99
 
@@ -51,11 +54,15 @@ def net() -> nn.Module:
     return nn.Sequential(nn.Linear(4, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 2))
 
 
-def torchrl_step(loss_class, **kwargs):
+def fused_adam(params, **kwargs):
+    return torch.optim.Adam(params, fused=True, **kwargs)
+
+
+def torchrl_step(loss_class, optimizer_class=torch.optim.Adam, **kwargs):
     loss = loss_class(QValueActor(net(), in_keys=["observation"], spec=Categorical(2)),
                       double_dqn=True, delay_value=True, action_space="categorical", **kwargs)
     loss.make_value_estimator(gamma=GAMMA)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-3)
+    optimizer = optimizer_class(loss.parameters(), lr=1e-3)
     data = batch()
 
     def step():
@@ -67,10 +74,10 @@ def torchrl_step(loss_class, **kwargs):
     return step
 
 
-def plain_step():
+def plain_step(optimizer_class=torch.optim.Adam):
     q = net()
     target = copy.deepcopy(q)
-    optimizer = torch.optim.Adam(q.parameters(), lr=1e-3)
+    optimizer = optimizer_class(q.parameters(), lr=1e-3)
     data = batch()
     obs, action, next_obs = data["observation"], data["action"], data["next", "observation"]
     reward, terminated = data["next", "reward"].squeeze(-1), data["next", "terminated"].squeeze(-1)
@@ -95,9 +102,12 @@ def main() -> None:
     torch.set_num_threads(1)
     steps = {
         "plain torch": plain_step(),
+        "plain torch, fused Adam": plain_step(fused_adam),
+        "TorchRL DQNLoss": torchrl_step(DQNLoss),
         "DelightDQNLoss": torchrl_step(DelightDQNLoss),
         "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
-        "TorchRL DQNLoss": torchrl_step(DQNLoss),
+        "  no diagnostics, fused Adam": torchrl_step(DelightDQNLoss, fused_adam, diagnostics=False),
+        "  no diagnostics, LeanAdam": torchrl_step(DelightDQNLoss, LeanAdam, diagnostics=False),  # train.py's update
     }
     samples = {name: [] for name in steps}
     for _ in range(7):
@@ -111,7 +121,7 @@ def main() -> None:
     base = statistics.median(samples["plain torch"])
     for name, values in samples.items():
         median = statistics.median(values)
-        print(f"{name:16s} {median:7.0f} us/update   x{median / base:.2f} of plain torch")
+        print(f"{name:28s} {median:7.0f} us/update   x{median / base:.2f} of plain torch")
 
 
 if __name__ == "__main__":

@@ -119,3 +119,13 @@ def test_a_group_option_the_direct_step_does_not_cover_falls_back_to_torch():
 def test_asking_for_an_unfused_lean_adam_is_refused():
     with pytest.raises(ValueError, match="always fused; got foreach=True"):
         LeanAdam(small_net().parameters(), foreach=True)
+
+
+def test_train_py_steps_lean_adam_when_fused_and_torch_adam_otherwise():
+    from torchrl_delight.training import make_adam
+
+    net = small_net()
+    fused = make_adam([(net[0].parameters(), 1e-3), (net[2].parameters(), 3e-4)], fused=True)
+    plain = make_adam([(net.parameters(), 1e-3)], fused=False)
+    assert type(fused) is LeanAdam and [g["lr"] for g in fused.param_groups] == [1e-3, 3e-4]
+    assert type(plain) is torch.optim.Adam and not plain.param_groups[0]["fused"]

@@ -144,6 +144,7 @@ BAD_INPUTS = [
     (["method=dqn", "env.id=Pendulum-v1"], "method=dqn is not allowed on env.id='Pendulum-v1': its actions are not discrete"),
     (["env=mountaincar", "env.reward_shaping=height"], "env.reward_shaping='height' is not allowed: choose one of none, speed, speed_height, speed_height_goal"),
     (["method=dqn", "method.diagnostics_every=0"], "method.diagnostics_every=0 is not allowed: must be a positive integer"),
+    (["optim.fused=maybe"], "optim.fused='maybe' is not allowed: choose one of true, false"),
     (["-m", "seed=0,1", "eta=1,-2"], "eta=-2 is not allowed: must be a finite positive number"),
 ]
 

@@ -66,6 +66,7 @@ def validate(cfg: DictConfig) -> None:
     _choice("logger", cfg.logger, ("csv", "tensorboard"))
     _choice("resume", cfg.resume, RESUME_MODES)
     _choice("progress", cfg.progress, (True, False))
+    _choice("optim.fused", cfg.optim.fused, (True, False))
     _non_negative_int("checkpoint_every", cfg.checkpoint_every)
 
     env = cfg.env
