@@ -54,6 +54,22 @@ def test_fast_episode_batch_layout():
     assert all(s.true_return == s.length for s in stats)  # CartPole: +1 per step
 
 
+@pytest.mark.parametrize("path", ["fast", "torchrl"])
+def test_a_smaller_batch_holds_the_first_episodes_asked_for(path):
+    actor = make_actor(4, 2, 16)
+    if path == "fast":
+        collector = FastEpisodeCollector("CartPole-v1", logits_module(actor), n_envs=3, seed=0)
+    else:
+        collector = TorchRLEpisodeCollector("CartPole-v1", actor, n_envs=3, seed=0)
+    full, partial = collector.collect(), collector.collect(2)
+    assert len(episode_stats(full)) == 3 and len(episode_stats(partial)) == 2
+    assert bool(partial["next", "done"][-1]) and int(partial["next", "done"].sum()) == 2  # whole episodes only
+    assert partial["collector", "traj_ids"].unique().tolist() == [3, 4]  # numbering goes on from the full batch
+    with pytest.raises(ValueError, match="n_episodes must be between 1 and 3 .*, got 4"):
+        collector.collect(4)
+    collector.close()
+
+
 def test_both_episode_paths_feed_the_loss_and_train(tmp_path):
     for collector in ("fast", "torchrl"):
         train_in_process(tmp_path / collector, "collector=" + collector, "episodes=150")

@@ -67,6 +67,18 @@ def test_same_seed_same_metrics_for_both_families(tmp_path):
     assert other["seed"] == 1
 
 
+def test_every_episode_trained_on_is_logged_when_batches_do_not_divide_the_run(tmp_path, monkeypatch):
+    from torchrl_delight import train_pg
+    from torchrl_delight.collectors import episode_stats
+
+    trained_on = []
+    update = train_pg.update
+    monkeypatch.setattr(train_pg, "update", lambda loss, opt, batch: trained_on.append(len(episode_stats(batch))) or update(loss, opt, batch))
+    train_in_process(tmp_path, "method=dpg", "episodes=10", "episodes_per_batch=4")
+    assert trained_on == [4, 4, 2]
+    assert len(metrics(tmp_path)) == 10
+
+
 def test_gated_and_vanilla_configs_differ_in_the_gate_alone():
     for gated, vanilla in (("dpg", "reinforce"), ("delight_dqn", "dqn")):
         a = compose_config([f"method={gated}"]).method

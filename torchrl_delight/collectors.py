@@ -80,9 +80,10 @@ class FastEpisodeCollector:
         self._terminated = np.zeros((n_envs, max_steps), dtype=np.bool_)
         self._truncated = np.zeros((n_envs, max_steps), dtype=np.bool_)
 
-    def collect(self) -> TensorDictBase:
-        n = len(self.envs)
-        for i, env in enumerate(self.envs):
+    def collect(self, n_episodes: int | None = None) -> TensorDictBase:
+        """One episode from each of the first ``n_episodes`` environments (all of them by default)."""
+        n = _episode_count(n_episodes, len(self.envs))
+        for i, env in enumerate(self.envs[:n]):
             seed = self._reset_seeds[i] if self._episodes_started == 0 else None
             self._obs[i, 0] = env.reset(seed=seed)[0]
         lengths = np.zeros(n, dtype=np.int64)
@@ -158,6 +159,14 @@ class FastEpisodeCollector:
             env.close()
 
 
+def _episode_count(n_episodes: int | None, most: int) -> int:
+    if n_episodes is None:
+        return most
+    if not 1 <= n_episodes <= most:
+        raise ValueError(f"n_episodes must be between 1 and {most} (the collector's n_envs), got {n_episodes}")
+    return n_episodes
+
+
 def seeded_torchrl_env(env_id: str, reward_shaping: str, seed: int):
     """A TorchRL env whose first reset (the Collector's) is Gymnasium's ``reset(seed=seed)``.
 
@@ -199,9 +208,16 @@ class TorchRLEpisodeCollector:
             auto_register_policy_transforms=False,
         )
         self._batches = iter(self._collector)
+        self.n_envs = n_envs
 
-    def collect(self) -> TensorDictBase:
-        return next(self._batches)
+    def collect(self, n_episodes: int | None = None) -> TensorDictBase:
+        """The next ``n_envs`` episodes, or the first ``n_episodes`` of them (the rest are dropped)."""
+        batch = next(self._batches)
+        n = _episode_count(n_episodes, self.n_envs)
+        if n == self.n_envs:
+            return batch
+        _, lengths = torch.unique_consecutive(batch.get(("collector", "traj_ids")), return_counts=True)
+        return batch[: int(lengths[:n].sum())]
 
     def state_dict(self) -> dict:
         return {}

@@ -52,10 +52,11 @@ def train_pg(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
 
     with fewer_gc_pauses():
         while not book.done:
-            batch = collector.collect()
+            # The last batch may be smaller, so that every episode trained on is logged.
+            batch = collector.collect(min(cfg.episodes_per_batch, book.total_episodes - book.episode))
             diagnostics = update(loss, optimizer, batch)
             previous = book.episode
-            for stats in episode_stats(batch)[: book.total_episodes - book.episode]:
+            for stats in episode_stats(batch):
                 book.log_episode(stats, diagnostics)
             book.save_if_due(previous)
     collector.close()
