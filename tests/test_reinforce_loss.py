@@ -77,6 +77,25 @@ def test_huge_eta_halves_vanilla_actor_loss_and_hard_gate_keeps_positive_delight
     torch.testing.assert_close(hard(batch.clone())["loss_actor"].detach(), expected)
 
 
+def test_under_adam_a_constant_gate_trains_like_vanilla_not_like_half_the_learning_rate():
+    # w = 1/2 for every term halves the actor's gradient, and Adam divides that factor
+    # out again: the constant-gate regime is vanilla REINFORCE, not vanilla at lr / 2.
+    gated, vanilla = make_pair(eta=1e9)
+    half_lr = copy.deepcopy(vanilla)
+    runs = [(gated, 1e-2), (vanilla, 1e-2), (half_lr, 5e-3)]
+    optimizers = [torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr) for loss, lr in runs]
+    for _ in range(5):
+        batch = with_advantage(transitions(batch=20))
+        for (loss, _), optimizer in zip(runs, optimizers):
+            optimizer.zero_grad()
+            loss(batch.clone())["loss_actor"].backward()
+            optimizer.step()
+    gated_params, vanilla_params, half_params = (params_of(loss.actor_network_params) for loss, _ in runs)
+    for g, v, h in zip(gated_params, vanilla_params, half_params):
+        torch.testing.assert_close(g, v, rtol=0, atol=1e-5)  # Adam's eps keeps them from being equal
+        assert (g - h).abs().max() > 1e-3  # lr / 2 moves each weight about half as far
+
+
 def test_rare_failure_suppressed_and_rare_success_kept():
     actor = discrete_actor()
     with torch.no_grad():  # a policy that plays action 0 with probability ~0.9999
