@@ -116,9 +116,11 @@ def test_a_group_option_the_direct_step_does_not_cover_falls_back_to_torch():
     assert same_parameters(ours_net, torch_net)
 
 
-def test_asking_for_an_unfused_lean_adam_is_refused():
-    with pytest.raises(ValueError, match="always fused; got foreach=True"):
-        LeanAdam(small_net().parameters(), foreach=True)
+@pytest.mark.parametrize("option", [{"foreach": True}, {"fused": False}])
+def test_asking_for_an_unfused_lean_adam_is_refused(option):
+    (name, value), = option.items()
+    with pytest.raises(ValueError, match=f"always fused; got {name}={value}"):
+        LeanAdam(small_net().parameters(), **option)
 
 
 def test_train_py_steps_lean_adam_when_fused_and_torch_adam_otherwise():

@@ -41,9 +41,10 @@ class LeanAdam(Adam):
     """
 
     def __init__(self, params, **kwargs):
-        for option in ("fused", "foreach"):
-            if kwargs.pop(option, None):
-                raise ValueError(f"LeanAdam is always fused; got {option}=True")
+        for option, allowed in (("fused", (None, True)), ("foreach", (None, False))):
+            value = kwargs.pop(option, None)
+            if value not in allowed:
+                raise ValueError(f"LeanAdam is always fused; got {option}={value!r}")
         super().__init__(params, fused=True, **kwargs)
 
     def step(self, closure=None):
