@@ -6,7 +6,7 @@ The same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it), TorchRL
 ``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
 ``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam, and
 ``DelightDQNLoss`` without diagnostics with torch's fused Adam and with ``LeanAdam``
-(train.py's update). Alternated, 7 rounds of 500 updates; prints medians in
+(train.py's update). Alternated, the order flipped every round, 7 rounds of 500 updates; prints medians in
 microseconds and ratios to the first.
 """
 
@@ -110,8 +110,9 @@ def main() -> None:
         "  no diagnostics, LeanAdam": torchrl_step(DelightDQNLoss, LeanAdam, diagnostics=False),  # train.py's update
     }
     samples = {name: [] for name in steps}
-    for _ in range(7):
-        for name, step in steps.items():
+    for round_index in range(7):
+        order = list(steps.items())
+        for name, step in order if round_index % 2 == 0 else order[::-1]:  # neither end always runs first
             for _ in range(50):
                 step()
             start = time.perf_counter()

@@ -54,20 +54,39 @@ def test_fast_episode_batch_layout():
     assert all(s.true_return == s.length for s in stats)  # CartPole: +1 per step
 
 
-@pytest.mark.parametrize("path", ["fast", "torchrl"])
-def test_a_smaller_batch_holds_the_first_episodes_asked_for(path):
+def episode_collector(path, n_envs=3, deterministic=True):
+    torch.manual_seed(0)
     actor = make_actor(4, 2, 16)
     if path == "fast":
-        collector = FastEpisodeCollector("CartPole-v1", logits_module(actor), n_envs=3, seed=0)
-    else:
-        collector = TorchRLEpisodeCollector("CartPole-v1", actor, n_envs=3, seed=0)
-    full, partial = collector.collect(), collector.collect(2)
+        return FastEpisodeCollector("CartPole-v1", logits_module(actor), n_envs=n_envs, seed=0, deterministic=deterministic)
+    return TorchRLEpisodeCollector("CartPole-v1", actor, n_envs=n_envs, seed=0, deterministic=deterministic)
+
+
+@pytest.mark.parametrize("path", ["fast", "torchrl"])
+def test_a_smaller_batch_holds_the_first_episodes_a_full_one_would(path):
+    full_collector, partial_collector = episode_collector(path), episode_collector(path)
+    full, partial = full_collector.collect(), partial_collector.collect(2)
     assert len(episode_stats(full)) == 3 and len(episode_stats(partial)) == 2
-    assert bool(partial["next", "done"][-1]) and int(partial["next", "done"].sum()) == 2  # whole episodes only
-    assert partial["collector", "traj_ids"].unique().tolist() == [3, 4]  # numbering goes on from the full batch
+    first_two = full[: partial.shape[0]]
+    assert int(first_two["next", "done"].sum()) == 2 and bool(first_two["next", "done"][-1])
+    for key in ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done")):
+        assert torch.equal(partial[key], first_two[key]), key
+    following = partial_collector.collect()
+    assert following["collector", "traj_ids"].unique().tolist()[0] > partial["collector", "traj_ids"].max()
     with pytest.raises(ValueError, match="n_episodes must be between 1 and 3 .*, got 4"):
-        collector.collect(4)
-    collector.close()
+        partial_collector.collect(4)
+    full_collector.close(), partial_collector.close()
+
+
+def test_a_smaller_first_batch_still_seeds_every_environment():
+    # Environments idle in the first batch must not start their first episode unseeded.
+    runs = []
+    for _ in range(2):
+        collector = episode_collector("fast", deterministic=False)
+        collector.collect(1)
+        runs.append(collector.collect())
+        collector.close()
+    assert torch.equal(runs[0]["observation"], runs[1]["observation"])
 
 
 def test_both_episode_paths_feed_the_loss_and_train(tmp_path):

@@ -58,7 +58,7 @@ def test_the_direct_step_runs_after_the_first(monkeypatch):
     standard = lean_optim._adam_step
     monkeypatch.setattr(lean_optim, "_adam_step", lambda *args: calls.append(1) or standard(*args))
     net = small_net()
-    train(net, LeanAdam(net.parameters()), 5)
+    train(net, LeanAdam(groups(net)), 5)  # two groups, with weight decay, maximize and own betas
     assert len(calls) == 1  # the first step creates the state; the other four are direct
 
 
@@ -74,18 +74,40 @@ def test_a_learning_rate_changed_between_steps_is_used():
     assert same_parameters(ours_net, torch_net)
 
 
-def test_state_moves_between_torch_adam_and_lean_adam():
-    start = small_net()
-    warmed = torch.optim.Adam(start.parameters(), fused=True)
-    train(start, warmed, 10)
+def warmed_up(optimizer_class, **kwargs):
+    net = small_net()
+    optimizer = optimizer_class(net.parameters(), **kwargs)
+    train(net, optimizer, 10)
+    return net, copy.deepcopy(optimizer.state_dict())  # load_state_dict keeps the tensors it is given
+
+
+@pytest.mark.parametrize("source, target", [(torch.optim.Adam, LeanAdam), (LeanAdam, torch.optim.Adam)])
+def test_state_moves_between_torch_fused_adam_and_lean_adam(source, target):
+    start, state = warmed_up(source, **({"fused": True} if source is torch.optim.Adam else {}))
+    nets, optimizers = [], []
+    for optimizer_class in (target, source):
+        net = copy.deepcopy(start)
+        optimizer = optimizer_class(net.parameters(), **({"fused": True} if optimizer_class is torch.optim.Adam else {}))
+        optimizer.load_state_dict(copy.deepcopy(state))
+        train(net, optimizer, 10, seed=2)
+        nets.append(net)
+    assert same_parameters(*nets)
+
+
+def test_a_state_saved_by_unfused_adam_loads_fused_and_steps_directly(monkeypatch):
+    start, state = warmed_up(torch.optim.Adam)  # torch's default: not fused
     ours_net, torch_net = copy.deepcopy(start), copy.deepcopy(start)
-    ours = LeanAdam(ours_net.parameters())
-    ours.load_state_dict(copy.deepcopy(warmed.state_dict()))  # load_state_dict keeps the tensors it is given
-    reference = torch.optim.Adam(torch_net.parameters(), fused=True)
-    reference.load_state_dict(copy.deepcopy(warmed.state_dict()))
+    ours, reference = LeanAdam(ours_net.parameters()), torch.optim.Adam(torch_net.parameters())
+    ours.load_state_dict(copy.deepcopy(state))
+    reference.load_state_dict(copy.deepcopy(state))
+    assert all(group["fused"] for group in ours.param_groups)
+    calls = []
+    monkeypatch.setattr(lean_optim, "_adam_step", lambda *args: calls.append(1))
     train(ours_net, ours, 10, seed=2)
     train(torch_net, reference, 10, seed=2)
-    assert same_parameters(ours_net, torch_net)
+    assert calls == []
+    for a, b in zip(ours_net.parameters(), torch_net.parameters()):
+        torch.testing.assert_close(a, b)  # fused and per-tensor kernels round differently
 
 
 def test_step_hooks_and_closures_still_work():
@@ -104,7 +126,15 @@ def test_step_hooks_and_closures_still_work():
         loss.backward()
         return loss
 
+    before = [p.detach().clone() for p in net.parameters()]
     assert isinstance(optimizer.step(closure), torch.Tensor)
+    assert all(not torch.equal(a, b) for a, b in zip(before, net.parameters()))
+
+
+def test_positional_options_are_adams():
+    net = small_net()
+    optimizer = LeanAdam(net.parameters(), 0.05, (0.5, 0.6))
+    assert optimizer.param_groups[0]["lr"] == 0.05 and optimizer.param_groups[0]["betas"] == (0.5, 0.6)
 
 
 def test_a_group_option_the_direct_step_does_not_cover_falls_back_to_torch():

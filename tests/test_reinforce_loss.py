@@ -81,6 +81,8 @@ def test_under_adam_a_constant_gate_trains_like_vanilla_not_like_half_the_learni
     # w = 1/2 for every term halves the actor's gradient, and Adam divides that factor
     # out again: the constant-gate regime is vanilla REINFORCE, not vanilla at lr / 2.
     gated, vanilla = make_pair(eta=1e9)
+    batch = with_advantage(transitions(batch=20))
+    assert torch.equal(gated(batch.clone())["loss_actor"], 0.5 * vanilla(batch.clone())["loss_actor"])  # w = 1/2 exactly
     half_lr = copy.deepcopy(vanilla)
     runs = [(gated, 1e-2), (vanilla, 1e-2), (half_lr, 5e-3)]
     optimizers = [torch.optim.Adam(loss.actor_network_params.values(True, True), lr=lr) for loss, lr in runs]

@@ -83,9 +83,12 @@ class FastEpisodeCollector:
     def collect(self, n_episodes: int | None = None) -> TensorDictBase:
         """One episode from each of the first ``n_episodes`` environments (all of them by default)."""
         n = _episode_count(n_episodes, len(self.envs))
+        first = self._episodes_started == 0
         for i, env in enumerate(self.envs[:n]):
-            seed = self._reset_seeds[i] if self._episodes_started == 0 else None
-            self._obs[i, 0] = env.reset(seed=seed)[0]
+            self._obs[i, 0] = env.reset(seed=self._reset_seeds[i] if first else None)[0]
+        if first:  # the environments this batch leaves idle are seeded too, for the batches after it
+            for env, seed in zip(self.envs[n:], self._reset_seeds[n:]):
+                env.reset(seed=seed)
         lengths = np.zeros(n, dtype=np.int64)
         alive = list(range(n))
         deterministic = self.deterministic
@@ -212,8 +215,8 @@ class TorchRLEpisodeCollector:
 
     def collect(self, n_episodes: int | None = None) -> TensorDictBase:
         """The next ``n_envs`` episodes, or the first ``n_episodes`` of them (the rest are dropped)."""
-        batch = next(self._batches)
         n = _episode_count(n_episodes, self.n_envs)
+        batch = next(self._batches)
         if n == self.n_envs:
             return batch
         _, lengths = torch.unique_consecutive(batch.get(("collector", "traj_ids")), return_counts=True)

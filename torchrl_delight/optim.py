@@ -23,11 +23,14 @@ class LeanAdam(Adam):
     step (it creates the state), with a closure, with step hooks registered (on this
     optimizer or globally), under the profiler, with a ``GradScaler``, and for
     groups using ``amsgrad``, ``capturable``, ``decoupled_weight_decay``, a tensor
-    learning rate, sparse gradients or parameters of mixed devices or dtypes.
+    learning rate, sparse gradients or parameters of mixed devices or dtypes. A CUDA
+    graph capture of the direct step is refused, as Adam refuses one without
+    ``capturable``. A state saved by an unfused Adam is loaded as fused.
 
     Args:
         params: parameters or parameter groups, as for ``torch.optim.Adam``.
-        **kwargs: ``torch.optim.Adam``'s options except ``fused`` and ``foreach``.
+        *args, **kwargs: ``torch.optim.Adam``'s options (``lr``, ``betas``, ...), except
+            ``fused`` and ``foreach``.
 
     Examples:
         >>> import torch
@@ -40,17 +43,33 @@ class LeanAdam(Adam):
         ['exp_avg', 'exp_avg_sq', 'step']
     """
 
-    def __init__(self, params, **kwargs):
+    def __init__(self, params, *args, **kwargs):
         for option, allowed in (("fused", (None, True)), ("foreach", (None, False))):
             value = kwargs.pop(option, None)
             if value not in allowed:
                 raise ValueError(f"LeanAdam is always fused; got {option}={value!r}")
-        super().__init__(params, fused=True, **kwargs)
+        super().__init__(params, *args, fused=True, **kwargs)
+
+    def load_state_dict(self, state_dict) -> None:
+        """Adam's ``load_state_dict``; a state saved by an unfused Adam is made fused again.
+
+        Loading takes the saved groups' options, ``fused`` included, and leaves an
+        unfused Adam's step counters on the CPU; the fused kernel wants them beside
+        their parameters, as float32.
+        """
+        super().load_state_dict(state_dict)
+        for group in self.param_groups:
+            group["fused"], group["foreach"] = True, None
+            for param in group["params"]:
+                param_state = self.state.get(param)
+                if param_state and "step" in param_state:
+                    param_state["step"] = torch.as_tensor(param_state["step"], dtype=torch.float32, device=param.device)
 
     def step(self, closure=None):
         work = None if closure is not None else self._direct_work()
         if work is None:
             return _adam_step(self, closure)
+        self._accelerator_graph_capture_health_check()  # refuses a CUDA graph capture, as Adam's step does
         with torch.no_grad():
             for group, params, grads, exp_avgs, exp_avg_sqs, steps in work:
                 torch._foreach_add_(steps, 1)
