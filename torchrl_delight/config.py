@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from numbers import Integral, Real
+from numbers import Integral
 from pathlib import Path
 
 from omegaconf import DictConfig
@@ -22,15 +22,20 @@ class ConfigError(ValueError):
     """A config value that train.py refuses, with a one-line message."""
 
 
+def _is_integer(value) -> bool:
+    """An integer that is not a bool, the way :func:`is_real_number` reads a number."""
+    return isinstance(value, Integral) and not isinstance(value, bool)
+
+
 def _positive(key: str, value, integer: bool = False) -> None:
-    kind = Integral if integer else Real
-    if not (isinstance(value, kind) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+    number = _is_integer(value) if integer else is_real_number(value)
+    if not (number and math.isfinite(value) and value > 0):
         what = "a positive integer" if integer else "a finite positive number"
         raise ConfigError(f"{key}={value!r} is not allowed: must be {what}")
 
 
 def _non_negative_int(key: str, value) -> None:
-    if not isinstance(value, Integral) or isinstance(value, bool) or value < 0:
+    if not _is_integer(value) or value < 0:
         raise ConfigError(f"{key}={value!r} is not allowed: must be an integer >= 0")
 
 
