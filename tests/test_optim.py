@@ -36,13 +36,17 @@ def train(net: nn.Module, optimizer, steps: int, seed: int = 1, freeze_bias_ever
         optimizer.step()
 
 
+def torch_fused_adam(params, **kwargs) -> torch.optim.Adam:
+    return torch.optim.Adam(params, fused=True, **kwargs)
+
+
 def same_parameters(a: nn.Module, b: nn.Module) -> bool:
     return all(torch.equal(x, y) for x, y in zip(a.parameters(), b.parameters()))
 
 
 def test_steps_are_bitwise_those_of_torch_fused_adam():
     ours_net, torch_net = small_net(), small_net()
-    ours, reference = LeanAdam(groups(ours_net)), torch.optim.Adam(groups(torch_net), fused=True)
+    ours, reference = LeanAdam(groups(ours_net)), torch_fused_adam(groups(torch_net))
     train(ours_net, ours, 40, freeze_bias_every=3)
     train(torch_net, reference, 40, freeze_bias_every=3)
     assert same_parameters(ours_net, torch_net)
@@ -64,7 +68,7 @@ def test_the_direct_step_runs_after_the_first(monkeypatch):
 
 def test_a_learning_rate_changed_between_steps_is_used():
     ours_net, torch_net = small_net(), small_net()
-    ours, reference = LeanAdam(ours_net.parameters()), torch.optim.Adam(torch_net.parameters(), fused=True)
+    ours, reference = LeanAdam(ours_net.parameters()), torch_fused_adam(torch_net.parameters())
     for optimizer in (ours, reference):
         scheduler = torch.optim.lr_scheduler.StepLR(optimizer, step_size=1, gamma=0.5)
         net = ours_net if optimizer is ours else torch_net
@@ -74,20 +78,20 @@ def test_a_learning_rate_changed_between_steps_is_used():
     assert same_parameters(ours_net, torch_net)
 
 
-def warmed_up(optimizer_class, **kwargs):
+def warmed_up(optimizer_class):
     net = small_net()
-    optimizer = optimizer_class(net.parameters(), **kwargs)
+    optimizer = optimizer_class(net.parameters())
     train(net, optimizer, 10)
     return net, copy.deepcopy(optimizer.state_dict())  # load_state_dict keeps the tensors it is given
 
 
-@pytest.mark.parametrize("source, target", [(torch.optim.Adam, LeanAdam), (LeanAdam, torch.optim.Adam)])
+@pytest.mark.parametrize("source, target", [(torch_fused_adam, LeanAdam), (LeanAdam, torch_fused_adam)])
 def test_state_moves_between_torch_fused_adam_and_lean_adam(source, target):
-    start, state = warmed_up(source, **({"fused": True} if source is torch.optim.Adam else {}))
-    nets, optimizers = [], []
+    start, state = warmed_up(source)
+    nets = []
     for optimizer_class in (target, source):
         net = copy.deepcopy(start)
-        optimizer = optimizer_class(net.parameters(), **({"fused": True} if optimizer_class is torch.optim.Adam else {}))
+        optimizer = optimizer_class(net.parameters())
         optimizer.load_state_dict(copy.deepcopy(state))
         train(net, optimizer, 10, seed=2)
         nets.append(net)
@@ -140,7 +144,7 @@ def test_positional_options_are_adams():
 def test_a_group_option_the_direct_step_does_not_cover_falls_back_to_torch():
     ours_net, torch_net = small_net(), small_net()
     ours = LeanAdam(ours_net.parameters(), amsgrad=True)
-    reference = torch.optim.Adam(torch_net.parameters(), amsgrad=True, fused=True)
+    reference = torch_fused_adam(torch_net.parameters(), amsgrad=True)
     train(ours_net, ours, 10)
     train(torch_net, reference, 10)
     assert same_parameters(ours_net, torch_net)
