@@ -12,8 +12,8 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from torchrl_delight.app import ConfigError, fail, run
-from torchrl_delight.cli import check_command_line
+from torchrl_delight.study.app import ConfigError, fail, run
+from torchrl_delight.study.cli import check_command_line
 
 CONFIG_DIR = Path(__file__).resolve().parent / "conf"
 

@@ -29,7 +29,8 @@ from torchrl.data import Categorical  # noqa: E402
 from torchrl.modules import QValueActor  # noqa: E402
 from torchrl.objectives import DQNLoss  # noqa: E402
 
-from torchrl_delight import DelightDQNLoss, LeanAdam  # noqa: E402
+from torchrl_delight import DelightDQNLoss  # noqa: E402
+from torchrl_delight.study.trainers.optim import LeanAdam  # noqa: E402
 
 BATCH, HIDDEN, GAMMA = 64, 128, 0.99
 

@@ -13,7 +13,6 @@ import argparse
 import functools
 import os
 import sys
-import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -26,7 +25,9 @@ import gymnasium  # noqa: E402
 import torch  # noqa: E402
 
 from throughput import pipeline  # noqa: E402
-from torchrl_delight import collectors, dqn, optim, reinforce, replay, runlog, train_dqn, train_pg  # noqa: E402
+from torchrl_delight.objectives import dqn, reinforce  # noqa: E402
+from torchrl_delight.study import collectors, replay, runlog  # noqa: E402
+from torchrl_delight.study.trainers import optim  # noqa: E402
 
 SPENT: dict[str, float] = defaultdict(float)
 
@@ -61,7 +62,7 @@ def instrument() -> None:
     # policy forward inside the episode collector
     original = collectors.FastEpisodeCollector.collect
 
-    def collect(self):
+    def collect(self, *args, **kwargs):
         logits = self.logits
         if not getattr(logits, "_timed", False):
             forward = logits.forward
@@ -74,7 +75,7 @@ def instrument() -> None:
                     SPENT["policy forward (logits)"] += time.perf_counter() - start
 
             logits.forward, logits._timed = timed_forward, True
-        return original(self)
+        return original(self, *args, **kwargs)
 
     collectors.FastEpisodeCollector.collect = collect
 

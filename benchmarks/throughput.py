@@ -34,8 +34,8 @@ from hydra.core.global_hydra import GlobalHydra  # noqa: E402
 
 import plain_dqn  # noqa: E402
 import plain_pg  # noqa: E402
-from torchrl_delight.app import run  # noqa: E402
-from torchrl_delight.runlog import read_metrics  # noqa: E402
+from torchrl_delight.study.app import run  # noqa: E402
+from torchrl_delight.study.runlog import read_metrics  # noqa: E402
 
 # DQN runs 300 episodes (about 30k env steps, half a minute): shorter runs here vary
 # by +-20% from one to the next.
@@ -159,7 +159,7 @@ def main(argv=None) -> dict:
         "units": "env steps/s (sweeps: episodes/s of the whole sweep)",
     }
     args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"\n| contest | pipeline | baseline | ratio | target |\n|---|---|---|---|---|")
+    print("\n| contest | pipeline | baseline | ratio | target |\n|---|---|---|---|---|")
     for row in results["contests"]:
         print(f"| {row['contest']} | {row['pipeline']:.0f} | {row['baseline']:.0f} | {row['ratio']:.2f} | >= {row['target']} |")
     print(f"\nwritten to {args.out}")

@@ -12,7 +12,7 @@ collector: fast          # fast: plain Gymnasium stepping, TorchRL batches | tor
 device: cpu
 threads: 1               # torch threads per run; one is fastest for these small networks
 optim:
-  fused: true            # fused Adam (torchrl_delight.optim.LeanAdam): one kernel per step for all parameters
+  fused: true            # fused Adam (torchrl_delight.study.trainers.optim.LeanAdam): one kernel per step for all parameters
 buffer:                  # DQN methods only
   size: 10000
   batch_size: 64

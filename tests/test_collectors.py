@@ -8,7 +8,7 @@ from torchrl.envs import GymEnv
 from torchrl.objectives import ValueEstimators
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
-from torchrl_delight.collectors import (
+from torchrl_delight.study.collectors import (
     EpsilonGreedy,
     FastEpisodeCollector,
     FastTransitionRunner,
@@ -16,10 +16,10 @@ from torchrl_delight.collectors import (
     TorchRLTransitionRunner,
     episode_stats,
 )
-from torchrl_delight.envs import shaped_reward, terrain_height
-from torchrl_delight.transforms import RewardShaping, make_torchrl_env
-from torchrl_delight.models import logits_module, make_actor, make_critic, make_q_network, q_module
-from torchrl_delight.replay import PrioritizedTransitionBuffer, TransitionBuffer
+from torchrl_delight.study.envs import shaped_reward, terrain_height
+from torchrl_delight.study.envs.transforms import RewardShaping, make_torchrl_env
+from torchrl_delight.study.modules import logits_module, make_actor, make_critic, make_q_network, q_module
+from torchrl_delight.study.replay import PrioritizedTransitionBuffer, TransitionBuffer
 from training import train_in_process
 
 
@@ -232,7 +232,7 @@ def test_prioritized_transition_buffer_round_trip():
 
 
 def test_dqn_learner_logs_the_loss_of_every_update_and_diagnostics_of_one_in_k():
-    from torchrl_delight.train_dqn import Learner
+    from torchrl_delight.study.trainers.dqn import Learner
 
     torch.manual_seed(0)
     loss = DelightDQNLoss(make_q_network(4, 2, 16), double_dqn=True, delay_value=True)

@@ -8,8 +8,8 @@ import pytest
 import torch
 from torch import nn
 
-from torchrl_delight import optim as lean_optim
-from torchrl_delight.optim import LeanAdam
+from torchrl_delight.study.trainers import optim as lean_optim
+from torchrl_delight.study.trainers.optim import LeanAdam
 
 
 def small_net(seed: int = 0) -> nn.Module:
@@ -158,7 +158,7 @@ def test_asking_for_an_unfused_lean_adam_is_refused(option):
 
 
 def test_train_py_steps_lean_adam_when_fused_and_torch_adam_otherwise():
-    from torchrl_delight.training import make_adam
+    from torchrl_delight.study.trainers.optim import make_adam
 
     net = small_net()
     fused = make_adam([(net[0].parameters(), 1e-3), (net[2].parameters(), 3e-4)], fused=True)

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from torchrl_delight.report import bootstrap_ci, find_runs, report, rolling_mean
-from torchrl_delight.runlog import BASE_COLUMNS
+from torchrl_delight.study.report import bootstrap_ci, find_runs, report, rolling_mean
+from torchrl_delight.study.runlog import BASE_COLUMNS
 from training import ROOT, metrics, summary, train_command, train_in_process
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -130,7 +130,7 @@ def test_incomplete_and_unreadable_runs_are_named_and_the_rest_reported(syntheti
 
 
 def test_no_runs_is_a_clear_error(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "torchrl_delight.report", str(tmp_path), "--out", str(tmp_path / "o")],
+    result = subprocess.run([sys.executable, "-m", "torchrl_delight.study.report", str(tmp_path), "--out", str(tmp_path / "o")],
                             capture_output=True, text=True, cwd=ROOT)
     assert result.returncode != 0
     assert result.stderr.strip() == f"error: no finished runs under {tmp_path} (looked for metrics.csv with a complete summary.json)"
@@ -144,7 +144,7 @@ def test_tiny_preset_sweep_then_report(tmp_path):
                            f"hydra.sweep.dir={sweep}", check=False)
     assert result.returncode == 0, result.stderr[-2000:]
     assert len(list(sweep.rglob("summary.json"))) == 4
-    out = subprocess.run([sys.executable, "-m", "torchrl_delight.report", str(sweep), "--out", str(tmp_path / "out")],
+    out = subprocess.run([sys.executable, "-m", "torchrl_delight.study.report", str(sweep), "--out", str(tmp_path / "out")],
                          capture_output=True, text=True, cwd=ROOT, check=True)
     assert "table.md" in out.stdout
     table = (tmp_path / "out" / "table.md").read_text()

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchrl_delight.cli import check_command_line
-from torchrl_delight.config import ConfigError
-from torchrl_delight.runlog import BASE_COLUMNS, SUMMARY_KEYS
+from torchrl_delight.study.cli import check_command_line
+from torchrl_delight.study.config import ConfigError
+from torchrl_delight.study.runlog import BASE_COLUMNS, SUMMARY_KEYS
 from training import (
     CONFIG_DIR,
     ROOT,
@@ -68,8 +68,8 @@ def test_same_seed_same_metrics_for_both_families(tmp_path):
 
 
 def test_every_episode_trained_on_is_logged_when_batches_do_not_divide_the_run(tmp_path, monkeypatch):
-    from torchrl_delight import train_pg
-    from torchrl_delight.collectors import episode_stats
+    from torchrl_delight.study.trainers import pg as train_pg
+    from torchrl_delight.study.collectors import episode_stats
 
     trained_on = []
     update = train_pg.update
@@ -172,7 +172,7 @@ def test_checking_a_command_line_imports_no_torch():
     # train.py imports only torch-free modules until a run starts, so a bad value is
     # reported without waiting for torch and TorchRL to load.
     code = (
-        "import sys, train; from torchrl_delight.cli import check_command_line; "
+        "import sys, train; from torchrl_delight.study.cli import check_command_line; "
         "check_command_line(['env=acrobot', 'method=dqn', 'hydra.run.dir=/nonexistent/x'], train.CONFIG_DIR); "
         "print([m for m in ('torch', 'torchrl', 'tensordict') if m in sys.modules])"
     )

@@ -1,8 +1,13 @@
 """Delight-gated losses for TorchRL (Osband 2026, "Delightful Policy Gradient").
 
+The library is this package without its ``study`` subpackage: the gate's math
+(:mod:`torchrl_delight.gate`, argument checks in :mod:`torchrl_delight.arguments`) and
+the two loss modules (:mod:`torchrl_delight.objectives`). It imports nothing from
+:mod:`torchrl_delight.study`, the application that ``train.py`` runs.
+
 The names below are imported on first use, so that ``train.py``'s command-line
-check (which imports only the package's torch-free modules) answers in a fraction
-of a second instead of waiting for torch and TorchRL.
+check (which imports only torch-free modules) answers in a fraction of a second
+instead of waiting for torch and TorchRL.
 """
 
 from __future__ import annotations
@@ -10,10 +15,9 @@ from __future__ import annotations
 import importlib
 
 _HOMES = {
-    "DelightDQNLoss": "torchrl_delight.dqn",
-    "DelightReinforceLoss": "torchrl_delight.reinforce",
+    "DelightDQNLoss": "torchrl_delight.objectives.dqn",
+    "DelightReinforceLoss": "torchrl_delight.objectives.reinforce",
     "GATE_KINDS": "torchrl_delight.arguments",
-    "LeanAdam": "torchrl_delight.optim",
     "check_gate_arguments": "torchrl_delight.arguments",
     "delight": "torchrl_delight.gate",
     "delight_gate": "torchrl_delight.gate",

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from torchrl_delight.envs import REWARD_SHAPINGS, describe
+from torchrl_delight.study.envs import REWARD_SHAPINGS, describe
 from torchrl_delight.arguments import GATE_KINDS, is_real_number
-from torchrl_delight.runlog import CHECKPOINT_FILE, METRICS_FILE, read_summary
+from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, read_summary
 
 FAMILIES = ("pg", "dqn")
 RESUME_MODES = (False, True, "auto")

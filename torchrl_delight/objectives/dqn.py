@@ -14,7 +14,7 @@ from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings, loss_output
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, loss_output
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 

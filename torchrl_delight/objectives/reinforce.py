@@ -6,12 +6,12 @@ import contextlib
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDict, TensorDictBase, is_tensor_collection
+from tensordict import TensorDictBase, is_tensor_collection
 from tensordict.nn import CompositeDistribution, dispatch
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
 
-from torchrl_delight._gated import DIAGNOSTIC_KEYS, GateSettings, loss_output
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, loss_output
 from torchrl_delight.gate import (
     check_gate_arguments,
     delight,

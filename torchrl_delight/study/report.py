@@ -1,4 +1,4 @@
-"""Tables and figures from finished runs: ``python -m torchrl_delight.report <sweep dir> [...] --out results``.
+"""Tables and figures from finished runs: ``python -m torchrl_delight.study.report <sweep dir> [...] --out results``.
 
 Writes, under ``--out``:
 
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_delight.runlog import METRICS_FILE, read_metrics, read_summary
+from torchrl_delight.study.runlog import METRICS_FILE, read_metrics, read_summary
 
 # Task -> (metrics column, label, higher is better). The study reports lengths where
 # rewards are a constant per step, and rewards for LunarLander.
@@ -439,7 +439,7 @@ def report(roots: list[Path], out: Path) -> dict:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m torchrl_delight.report", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m torchrl_delight.study.report", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("sweeps", nargs="+", type=Path, help="sweep or run directories to read")
     parser.add_argument("--out", type=Path, default=Path("results"), help="where to write (default: results)")

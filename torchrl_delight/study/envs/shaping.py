@@ -1,13 +1,11 @@
-"""Environments: plain Gymnasium for the fast path, and the study's MountainCar reward
-shaping as one function (its TorchRL transform is in :mod:`torchrl_delight.transforms`).
+"""The study's MountainCar reward shaping (its section 4.4), as one function for every path.
 
-Only Gymnasium and NumPy are imported here: ``train.py`` checks a command line with
-:func:`describe` before any run starts, and must not wait for torch to do so.
+Works on floats and NumPy arrays (the fast collectors) and on tensors (the TorchRL
+transform in :mod:`torchrl_delight.study.envs.transforms`).
 """
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 
 # The study's section 4.4 variants; "none" leaves the task's reward as it is.
@@ -39,33 +37,3 @@ def shaped_reward(variant: str, reward, next_observation, terminated):
     if variant == "speed_height_goal":
         return 10 * speed + terrain_height(x) - 1 + GOAL_BONUS * terminated
     raise ValueError(f"reward_shaping must be one of {', '.join(REWARD_SHAPINGS)}; got {variant!r}")
-
-
-def make_gym_env(env_id: str) -> gym.Env:
-    # The passive checker validates every step; the fast path does not need it.
-    return gym.make(env_id, disable_env_checker=True)
-
-
-def describe(env_id: str) -> dict:
-    """Observation size, number of actions (None if not discrete) and step cap of a task."""
-    env = gym.make(env_id)
-    try:
-        space = env.action_space
-        return {
-            "observation_size": int(np.prod(env.observation_space.shape)),
-            "n_actions": int(space.n) if isinstance(space, gym.spaces.Discrete) else None,
-            "max_episode_steps": env.spec.max_episode_steps,
-        }
-    finally:
-        env.close()
-
-
-def env_rng_state(env: gym.Env) -> dict:
-    return env.unwrapped.np_random.bit_generator.state
-
-
-def set_env_rng_state(env: gym.Env, state: dict) -> None:
-    env.unwrapped.np_random.bit_generator.state = state
-
-
-__all__ = ["REWARD_SHAPINGS", "describe", "make_gym_env", "shaped_reward", "terrain_height"]

@@ -1,118 +1,15 @@
-"""Pieces both training loops share: seeding, optimizer, losses, checkpoints, run bookkeeping."""
+"""A run directory's bookkeeping: counters, metrics, checkpoints and the summary."""
 
 from __future__ import annotations
 
-import contextlib
-import gc
-import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.objectives import ValueEstimators
 
-from torchrl_delight.dqn import DelightDQNLoss
-from torchrl_delight.optim import LeanAdam
-from torchrl_delight.reinforce import DelightReinforceLoss
-from torchrl_delight.runlog import BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, atomic_write_bytes, write_summary
-
-
-def seed_everything(seed: int, threads: int) -> None:
-    torch.set_num_threads(threads)
-    torch.manual_seed(seed)
-    np.random.seed(seed)
-    random.seed(seed)
-
-
-def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
-
-
-def set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
-
-
-def save_checkpoint(run_dir: Path, state: dict) -> None:
-    atomic_write_bytes(Path(run_dir) / CHECKPOINT_FILE, lambda handle: torch.save(state, handle))
-
-
-def load_checkpoint(run_dir: Path) -> dict | None:
-    path = Path(run_dir) / CHECKPOINT_FILE
-    if not path.exists():
-        return None
-    return torch.load(path, weights_only=False)
-
-
-def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam:
-    """Adam over ``(parameters, learning rate)`` groups; fused: :class:`LeanAdam`, else torch's default."""
-    param_groups = [{"params": list(p), "lr": lr} for p, lr in groups]
-    # Fused: one kernel per step for all tensors, called without torch.optim's per-step overhead.
-    return LeanAdam(param_groups) if fused else torch.optim.Adam(param_groups)
-
-
-@contextlib.contextmanager
-def fewer_gc_pauses(gen0_threshold: int = 50_000):
-    """Run the training loop with rarer cyclic-garbage collections.
-
-    Every update allocates many short-lived Python objects (TensorDicts, tensors), so
-    the default threshold (700 allocations) collects every few env steps; this cost
-    the DQN pipeline ~10% of its time here. Objects that exist before the loop (the
-    modules, the buffer) are frozen out of collection; settings are restored after.
-    """
-    old = gc.get_threshold()
-    gc.freeze()
-    gc.set_threshold(gen0_threshold, *old[1:])
-    try:
-        yield
-    finally:
-        gc.set_threshold(*old)
-        gc.unfreeze()
-
-
-def clear_grads(optimizer: torch.optim.Optimizer) -> None:
-    """``optimizer.zero_grad()`` (set to None) without its per-call overhead (~30 us here)."""
-    for group in optimizer.param_groups:
-        for param in group["params"]:
-            param.grad = None
-
-
-def make_pg_loss(cfg: DictConfig, actor, critic) -> DelightReinforceLoss:
-    method = cfg.method
-    loss = DelightReinforceLoss(
-        actor,
-        critic,
-        eta=cfg.eta,
-        gate=method.gate,
-        threshold=method.threshold,
-        surprisal_clip=method.surprisal_clip,
-        normalize_advantage=method.normalize_advantage,
-        loss_critic_type=method.loss_critic_type,
-    )
-    # TD(1) on whole episodes: Monte-Carlo returns minus the value baseline (the study's setting).
-    loss.make_value_estimator(ValueEstimators.TD1, gamma=cfg.env.gamma)
-    return loss
-
-
-def make_dqn_loss(cfg: DictConfig, q_network) -> DelightDQNLoss:
-    method = cfg.method
-    loss = DelightDQNLoss(
-        q_network,
-        eta=cfg.eta,
-        gate=method.gate,
-        threshold=method.threshold,
-        double_dqn=method.double_dqn,
-        delay_value=True,
-        loss_function=method.loss_function,
-        action_space="categorical",
-    )
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.env.gamma)
-    loss.loss_mask_key = None  # replay batches are single transitions: nothing is padded
-    return loss
+from torchrl_delight.study.runlog import BASE_COLUMNS, MetricsLog, Progress, write_summary
+from torchrl_delight.study.trainers.checkpoints import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 
 
 @dataclass

@@ -8,19 +8,14 @@ import torch
 from omegaconf import DictConfig
 from torchrl.objectives import HardUpdate
 
-from torchrl_delight.collectors import EpsilonGreedy, FastTransitionRunner, TorchRLTransitionRunner
-from torchrl_delight.envs import describe
-from torchrl_delight.models import make_q_network, q_module
-from torchrl_delight.replay import make_buffer
-from torchrl_delight.training import (
-    RunBook,
-    clear_grads,
-    columns_for,
-    fewer_gc_pauses,
-    make_adam,
-    make_dqn_loss,
-    seed_everything,
-)
+from torchrl_delight.study.collectors import EpsilonGreedy, FastTransitionRunner, TorchRLTransitionRunner
+from torchrl_delight.study.envs import describe
+from torchrl_delight.study.modules import make_q_network, q_module
+from torchrl_delight.study.replay import make_buffer
+from torchrl_delight.study.trainers.losses import make_dqn_loss
+from torchrl_delight.study.trainers.optim import clear_grads, make_adam
+from torchrl_delight.study.trainers.runbook import RunBook, columns_for
+from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
 
 LOSS_COLUMNS = ["loss", "td_error_abs_mean", "epsilon", "updates"]
 

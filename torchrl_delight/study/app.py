@@ -7,8 +7,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, open_dict
 
-from torchrl_delight.config import ConfigError, check_run_dir, validate
-from torchrl_delight.runlog import read_summary
+from torchrl_delight.study.config import ConfigError, check_run_dir, validate
+from torchrl_delight.study.runlog import read_summary
 
 
 def make_tensorboard(cfg: DictConfig, run_dir: Path):
@@ -29,9 +29,9 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
     with open_dict(cfg):
         cfg.resume = action == "resume"
     if cfg.method.family == "pg":
-        from torchrl_delight.train_pg import train_pg as train
+        from torchrl_delight.study.trainers.pg import train_pg as train
     else:
-        from torchrl_delight.train_dqn import train_dqn as train
+        from torchrl_delight.study.trainers.dqn import train_dqn as train
     summary = train(cfg, run_dir, tensorboard=make_tensorboard(cfg, run_dir))
     print(
         f"{summary['env']}/{summary['method']} eta={summary['eta']} seed={summary['seed']}: "

@@ -6,18 +6,13 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from torchrl_delight.collectors import FastEpisodeCollector, TorchRLEpisodeCollector, episode_stats
-from torchrl_delight.envs import describe
-from torchrl_delight.models import logits_module, make_actor, make_critic
-from torchrl_delight.training import (
-    RunBook,
-    clear_grads,
-    columns_for,
-    fewer_gc_pauses,
-    make_adam,
-    make_pg_loss,
-    seed_everything,
-)
+from torchrl_delight.study.collectors import FastEpisodeCollector, TorchRLEpisodeCollector, episode_stats
+from torchrl_delight.study.envs import describe
+from torchrl_delight.study.modules import logits_module, make_actor, make_critic
+from torchrl_delight.study.trainers.losses import make_pg_loss
+from torchrl_delight.study.trainers.optim import clear_grads, make_adam
+from torchrl_delight.study.trainers.runbook import RunBook, columns_for
+from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
 
 LOSS_COLUMNS = ["loss_actor", "loss_value"]
 

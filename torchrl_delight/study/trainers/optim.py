@@ -34,7 +34,7 @@ class LeanAdam(Adam):
 
     Examples:
         >>> import torch
-        >>> from torchrl_delight.optim import LeanAdam
+        >>> from torchrl_delight.study.trainers.optim import LeanAdam
         >>> net = torch.nn.Linear(4, 2)
         >>> optimizer = LeanAdam(net.parameters(), lr=1e-3)
         >>> net(torch.randn(8, 4)).square().mean().backward()
@@ -136,3 +136,17 @@ def _adam_step(optimizer: Adam, closure):
     if not getattr(step, "hooked", False):  # Adam.step is wrapped once an Adam has been built
         step = Optimizer.profile_hook_step(step)
     return step(optimizer, closure)
+
+
+def make_adam(groups: list[tuple[list, float]], fused: bool) -> torch.optim.Adam:
+    """Adam over ``(parameters, learning rate)`` groups; fused: :class:`LeanAdam`, else torch's default."""
+    param_groups = [{"params": list(p), "lr": lr} for p, lr in groups]
+    # Fused: one kernel per step for all tensors, called without torch.optim's per-step overhead.
+    return LeanAdam(param_groups) if fused else torch.optim.Adam(param_groups)
+
+
+def clear_grads(optimizer: torch.optim.Optimizer) -> None:
+    """``optimizer.zero_grad()`` (set to None) without its per-call overhead (~30 us here)."""
+    for group in optimizer.param_groups:
+        for param in group["params"]:
+            param.grad = None

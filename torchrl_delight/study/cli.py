@@ -10,7 +10,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf import open_dict
 
-from torchrl_delight.config import ConfigError, check_run_dir, validate
+from torchrl_delight.study.config import ConfigError, check_run_dir, validate
 
 # Flags after which Hydra prints something and trains nothing.
 INFORMATIONAL_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}

@@ -6,7 +6,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 from torchrl.envs import GymEnv, Transform, TransformedEnv
 
-from torchrl_delight.envs import REWARD_SHAPINGS, shaped_reward
+from torchrl_delight.study.envs import REWARD_SHAPINGS, shaped_reward
 
 
 class RewardShaping(Transform):

@@ -1,0 +1,16 @@
+"""Collection for the study's training loops: whole episodes (policy gradient) and transitions (DQN)."""
+
+from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
+from torchrl_delight.study.collectors.episodes import ENV_SEED_STRIDE, FastEpisodeCollector, TorchRLEpisodeCollector
+from torchrl_delight.study.collectors.transitions import (
+    EpsilonGreedy,
+    EpsilonGreedyModule,
+    FastTransitionRunner,
+    TorchRLTransitionRunner,
+)
+
+__all__ = [
+    "ENV_SEED_STRIDE", "EpisodeStats", "EpsilonGreedy", "EpsilonGreedyModule", "FastEpisodeCollector",
+    "FastTransitionRunner", "TorchRLEpisodeCollector", "TorchRLTransitionRunner", "episode_stats",
+    "seeded_torchrl_env",
+]
