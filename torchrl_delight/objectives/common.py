@@ -1,9 +1,10 @@
-"""What both delight losses share: their gate settings, checked on every change."""
+"""What both delight losses share: their gate settings, checked on every change, and their out_keys."""
 
 from __future__ import annotations
 
 import torch
 from tensordict import TensorDict
+from tensordict.utils import unravel_key_list
 
 from torchrl_delight.gate import apply_gate, check_gate_arguments
 
@@ -16,22 +17,76 @@ class GateSettings:
     They are plain attributes, not buffers, so ``loss.eta = 0.5`` takes effect on
     the next forward without rebuilding the module or its optimizer.
 
-    A loss names its output's keys in two class attributes, ``loss_keys`` (always
-    there) and ``diagnostic_keys`` (there while ``diagnostics`` is true); ``out_keys``
+    A loss names its output's keys in two class attributes, ``loss_keys`` (its
+    TorchRL base class's ``out_keys``, in their order, always there) and
+    ``diagnostic_keys`` (after them, while ``diagnostics`` is true); ``out_keys``
     follows the switch.
+
+    ``select_out_keys(*keys)`` and ``reset_out_keys()`` work as on TorchRL's own
+    losses: the output (a TensorDict, or the tensors of a keyword-argument call)
+    then holds only the selected keys, in the order given. With diagnostics, the
+    selection is kept when ``diagnostics`` is switched; selecting a diagnostic while
+    they are off, or switching them off while one is selected, is refused. A
+    selection without diagnostics skips computing them.
     """
 
     loss_keys: tuple[str, ...] = ()
     diagnostic_keys: tuple[str, ...] = ()
+    _selected_out_keys: list | None = None
 
     def _init_gate(self, eta, gate, threshold, diagnostics=True) -> None:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
         self._eta, self._gate, self._threshold = float(eta), gate, float(threshold)
         self.diagnostics = diagnostics
 
+    def _available_out_keys(self) -> list[str]:
+        return [*self.loss_keys, *(self.diagnostic_keys if self._diagnostics else ())]
+
     @property
     def out_keys(self) -> list[str]:
-        return [*self.loss_keys, *(self.diagnostic_keys if self._diagnostics else ())]
+        selected = self._selected_out_keys
+        return list(selected) if selected is not None else self._available_out_keys()
+
+    @out_keys.setter
+    def out_keys(self, value) -> None:
+        keys = unravel_key_list(list(value))
+        self._check_selectable(keys)
+        self._selected_out_keys = None if keys == self._available_out_keys() else keys
+
+    def select_out_keys(self, *keys):
+        """Keep only ``keys`` in the output (see the class docstring); returns the loss."""
+        self._check_selectable(unravel_key_list(list(keys)))
+        return super().select_out_keys(*keys)
+
+    def reset_out_keys(self):
+        """Bring back every output key (the diagnostics too, while they are on); returns the loss."""
+        super().reset_out_keys()
+        self._selected_out_keys = None
+        return self
+
+    def _check_selectable(self, keys: list) -> None:
+        available = self._available_out_keys()
+        for key in keys:
+            if key in available:
+                continue
+            if key in self.diagnostic_keys:
+                raise ValueError(
+                    f"out key {key!r} is a diagnostic and diagnostics are off: set loss.diagnostics = True first"
+                )
+            raise ValueError(
+                f"out key {key!r} is not an output of {type(self).__name__}; choose from {', '.join(available)}"
+            )
+
+    @property
+    def _computes_diagnostics(self) -> bool:
+        """Diagnostics are on and the output (all keys, or the selection) wants at least one."""
+        selected = self._selected_out_keys
+        return self._diagnostics and (selected is None or any(k in self.diagnostic_keys for k in selected))
+
+    def _selected(self, out: dict) -> dict:
+        """``out`` restricted to the selected out keys, in their order (all of it without a selection)."""
+        selected = self._selected_out_keys
+        return out if selected is None else {key: out[key] for key in selected}
 
     @property
     def diagnostics(self) -> bool:
@@ -42,6 +97,12 @@ class GateSettings:
     def diagnostics(self, value) -> None:
         if not isinstance(value, bool):
             raise ValueError(f"diagnostics must be True or False, got {value!r}")
+        selected = [k for k in self._selected_out_keys or () if k in self.diagnostic_keys]
+        if not value and selected:
+            raise ValueError(
+                f"diagnostics=False is not allowed while diagnostic out keys are selected ({', '.join(selected)}); "
+                "call reset_out_keys() or select_out_keys() without them first"
+            )
         self._diagnostics = value
 
     @property

@@ -145,15 +145,15 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             chi = delight(td_error_abs, ell)
             weight = self.gate_weight(chi)
             out = {}
-            if self.diagnostics:
+            if self._computes_diagnostics:
                 entropy = -(log_softmax.exp() * log_softmax).sum(-1)
                 out = gate_diagnostics(weight, chi, ell, entropy=entropy, td_error_abs_mean=td_error_abs)
 
         importance = None
         if self.use_prioritized_weights in (True, "auto"):
             importance = tensordict.get(self.tensor_keys.priority_weight, None)
-        out["loss"] = self._reduce_loss(weight * per_sample, tensordict=tensordict, weights=importance)
-        return loss_output(out)
+        out = {"loss": self._reduce_loss(weight * per_sample, tensordict=tensordict, weights=importance), **out}
+        return loss_output(self._selected(out))
 
     def _td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
         """The value estimator's target ``y`` given the bootstrap value of ``s'``.
@@ -217,6 +217,15 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     def load_state_dict(self, *args, **kwargs):
         self.__dict__.pop("_target_copy", None)
         return super().load_state_dict(*args, **kwargs)
+
+    def __setstate__(self, state) -> None:
+        # A copy (copy.deepcopy, unpickling) restores the Q-network and the loss's
+        # parameters as separate tensors; the direct path calls the network itself, so
+        # its parameters must be the loss's again, or the copy would train nothing.
+        super().__setstate__(state)
+        self.__dict__.pop("_target_copy", None)
+        if self._plain_q is not None:
+            self.value_network_params.to_module(self.value_network)
 
     def _forward_tensordict(self, tensordict):
         action_value_key = self.tensor_keys.action_value

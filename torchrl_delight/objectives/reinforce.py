@@ -127,7 +127,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         advantage = self._advantage(tensordict).detach()
-        log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=self.diagnostics)
+        diagnose = self._computes_diagnostics
+        log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=diagnose)
         if log_prob.shape == advantage.shape[:-1]:
             log_prob = log_prob.unsqueeze(-1)
         mask = self._valid_mask(tensordict, like=log_prob)
@@ -144,10 +145,10 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         out = {name: self._reduce_loss(value, tensordict).squeeze(-1) for name, value in losses.items()}
         if value_clip_fraction is not None:
             out["value_clip_fraction"] = value_clip_fraction
-        if self.diagnostics:
+        if diagnose:
             out.update(gate_diagnostics(weight, chi, ell, mask))
             out["entropy"] = _mean_entropy(entropy, mask)
-        return loss_output(out)
+        return loss_output(self._selected(out))
 
     def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
         # As in ReinforceLoss: an advantage already in the batch is reused.
