@@ -2,6 +2,10 @@
 
 Sweeps: ``python train.py -m env=cartpole,acrobot method=dpg,reinforce seed=0,1,2 eta=0.3,1,3``.
 Every config the command line names is checked before Hydra writes anything.
+
+Each run returns its objective, the final mean50 *return* (higher is better on
+every task, also where the study reports episode lengths), so an objective-based
+sweeper maximises it: ``hydra/sweeper=optuna hydra.sweeper.direction=maximize``.
 """
 
 import sys
@@ -12,17 +16,17 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from torchrl_delight.study.app import ConfigError, fail, run
+from torchrl_delight.study.app import OBJECTIVE, ConfigError, fail, run
 from torchrl_delight.study.cli import check_command_line
 
 CONFIG_DIR = Path(__file__).resolve().parent / "conf"
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
     try:
-        run(cfg, Path(hydra_cfg.runtime.output_dir))
+        return run(cfg, Path(hydra_cfg.runtime.output_dir))[OBJECTIVE]
     except ConfigError as error:
         if hydra_cfg.mode == RunMode.MULTIRUN:
             raise  # Hydra records the failed job and runs the others

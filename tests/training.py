@@ -29,12 +29,18 @@ def train_in_process(run_dir, *overrides):
     return run(compose_config(list(overrides)), run_dir)
 
 
-def train_command(*args, cwd=ROOT, check=False, timeout=600, **kwargs):
+def train_command(*args, cwd=ROOT, check=False, timeout=600, missing=(), **kwargs):
+    """``python train.py *args``; ``missing`` names modules to make unimportable, as if not installed."""
     env = {**os.environ, "RL_WARNINGS": "False", "PYTHONUNBUFFERED": "1"}
-    return subprocess.run(
-        [sys.executable, str(ROOT / "train.py"), *args],
-        cwd=cwd, env=env, capture_output=True, text=True, check=check, timeout=timeout, **kwargs,
-    )
+    command = [sys.executable, str(ROOT / "train.py"), *args]
+    if missing:
+        # A None entry in sys.modules makes `import name` fail and find_spec report no module.
+        code = (
+            "import runpy, sys; sys.modules.update(dict.fromkeys(sys.argv[1].split(','))); "
+            "sys.argv = sys.argv[2:]; runpy.run_path(sys.argv[0], run_name='__main__')"
+        )
+        command = [sys.executable, "-c", code, ",".join(missing), *command[1:]]
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, check=check, timeout=timeout, **kwargs)
 
 
 def metrics(run_dir):

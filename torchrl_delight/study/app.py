@@ -10,6 +10,11 @@ from omegaconf import DictConfig, open_dict
 from torchrl_delight.study.config import ConfigError, check_run_dir, validate
 from torchrl_delight.study.runlog import read_summary
 
+# What a run returns to Hydra (an objective-based sweeper maximises it): the final
+# mean50 return, higher is better on every task (Acrobot's and MountainCar's returns
+# are minus their episode lengths).
+OBJECTIVE = "final_mean50_return"
+
 
 def make_tensorboard(cfg: DictConfig, run_dir: Path):
     if cfg.logger != "tensorboard":
@@ -47,4 +52,4 @@ def fail(message: str) -> None:
     raise SystemExit(2)
 
 
-__all__ = ["ConfigError", "fail", "run"]
+__all__ = ["OBJECTIVE", "ConfigError", "fail", "run"]

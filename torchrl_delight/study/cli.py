@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.core.override_parser.types import IntervalSweep
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf import open_dict
 
-from torchrl_delight.study.config import ConfigError, check_run_dir, validate
+from torchrl_delight.study.config import ConfigError, check_run_dir, require_plugin, validate
 
 # Flags after which Hydra prints something and trains nothing.
 INFORMATIONAL_FLAGS = {"--help", "-h", "--hydra-help", "--cfg", "-c", "--info", "-i", "--shell-completion", "-sc"}
@@ -43,10 +45,33 @@ def _compose(overrides: list[str], config_dir: Path):
         raise ConfigError(" ".join(str(error).split())) from None
 
 
-def _sweep_combinations(overrides: list[str], config_dir: Path) -> list[list[str]]:
-    """Every job's override list, as Hydra's basic sweeper would launch them."""
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+def _sweep_values(override) -> list[str] | None:
+    """What the up-front check tries for one sweep: every choice or range value, an interval's two bounds.
 
+    None for a sweep that cannot be enumerated here (a ``glob``, say): each run's own
+    check covers it.
+    """
+    value = override.value()
+    if isinstance(value, IntervalSweep):
+        return [_number_text(value.start), _number_text(value.end)]
+    try:
+        return list(override.sweep_string_iterator())
+    except HydraException:
+        return None
+
+
+def _number_text(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() else repr(float(value))
+
+
+def _sweep_combinations(overrides: list[str], config_dir: Path) -> list[list[str]]:
+    """Override lists that together try every value the sweep can take (for any Hydra sweeper).
+
+    Sweeps from the command line and from the config's ``hydra.sweeper.params`` are
+    crossed, as the basic sweeper would cross them; for other sweepers (Optuna's
+    ``interval(...)``, say) the crossing of their bounds and choices covers the values
+    they may sample.
+    """
     parser = OverridesParser.create()
     parsed = parser.parse_overrides(overrides)
     fixed = [o.input_line for o in parsed if not o.is_sweep_override()]
@@ -54,7 +79,26 @@ def _sweep_combinations(overrides: list[str], config_dir: Path) -> list[list[str
     from_config = [f"{key}={value}" for key, value in preset.items()]
     cli_keys = {o.key_or_group for o in parsed}
     merged = [o for o in parser.parse_overrides(from_config) if o.key_or_group not in cli_keys] + parsed
-    return [job for batch in BasicSweeper.split_arguments(merged, max_batch_size=None) for job in batch]
+    axes = []
+    for override in merged:
+        if not override.is_sweep_override():
+            axes.append([override.input_line])
+            continue
+        values = _sweep_values(override)
+        if values is not None:
+            axes.append([f"{override.get_key_element()}={value}" for value in values])
+    return [list(job) for job in itertools.product(*axes)]
+
+
+def _check_plugins(overrides: list[str]) -> None:
+    """A launcher or sweeper from an extra that is not installed: one line naming the install command."""
+    try:
+        parsed = OverridesParser.create().parse_overrides(overrides)
+    except HydraException:
+        return  # composing the config reports a malformed override
+    for override in parsed:
+        if override.key_or_group.lstrip("+~") in ("hydra/launcher", "hydra/sweeper") and not override.is_sweep_override():
+            require_plugin(override.key_or_group, str(override.value()))
 
 
 def check_command_line(argv: list[str], config_dir: Path) -> int:
@@ -63,6 +107,7 @@ def check_command_line(argv: list[str], config_dir: Path) -> int:
     if split is None:
         return 0
     multirun, overrides = split
+    _check_plugins(overrides)
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name="check"):

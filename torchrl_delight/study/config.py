@@ -1,7 +1,13 @@
-"""Checks of a composed training config: one line naming the key, the bad value and what is allowed."""
+"""Checks of a composed training config: one line naming the key, the bad value and what is allowed.
+
+Also the project's optional parts (extras): an option that needs one which is not
+installed gets a one-line ``pip install -e ".[<extra>]"``, before any work starts,
+instead of a traceback from inside Hydra or half-way through a run.
+"""
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from functools import lru_cache
 from numbers import Integral
@@ -20,6 +26,41 @@ SHAPED_ENV_IDS = ("MountainCar-v0",)
 
 class ConfigError(ValueError):
     """A config value that train.py refuses, with a one-line message."""
+
+
+# extra -> the module it provides (what is looked for; nothing is imported).
+EXTRA_MODULES = {
+    "tensorboard": "tensorboard",
+    "slurm": "hydra_plugins.hydra_submitit_launcher",
+    "optuna": "hydra_plugins.hydra_optuna_sweeper",
+}
+# Hydra config-group choices that come from a plugin of an extra.
+PLUGIN_CHOICES = {
+    ("hydra/launcher", "cluster"): "slurm",
+    ("hydra/launcher", "submitit_slurm"): "slurm",
+    ("hydra/launcher", "submitit_local"): "slurm",
+    ("hydra/sweeper", "optuna"): "optuna",
+}
+
+
+def is_installed(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent package is missing, or the module is blocked
+        return False
+
+
+def require(extra: str, option: str) -> None:
+    """Raise :class:`ConfigError` if ``option`` (as the user wrote it) needs ``extra`` and it is missing."""
+    if not is_installed(EXTRA_MODULES[extra]):
+        raise ConfigError(f'{option} needs the {extra} extra, which is not installed: pip install -e ".[{extra}]"')
+
+
+def require_plugin(group: str, choice: str) -> None:
+    """:func:`require` for a Hydra group choice such as ``hydra/launcher=cluster``; other choices pass."""
+    extra = PLUGIN_CHOICES.get((group.lstrip("+~"), choice))
+    if extra is not None:
+        require(extra, f"{group}={choice}")
 
 
 def _is_integer(value) -> bool:
@@ -69,6 +110,8 @@ def validate(cfg: DictConfig) -> None:
     _choice("collector", cfg.collector, ("fast", "torchrl"))
     _choice("device", cfg.device, ("cpu",))
     _choice("logger", cfg.logger, ("csv", "tensorboard"))
+    if cfg.logger == "tensorboard":
+        require("tensorboard", "logger=tensorboard")
     _choice("resume", cfg.resume, RESUME_MODES)
     _choice("progress", cfg.progress, (True, False))
     _choice("optim.fused", cfg.optim.fused, (True, False))

@@ -1,0 +1,59 @@
+"""Optional parts: a missing extra is one line naming the install command, before anything is written;
+an objective-based sweeper (Optuna) tunes eta end to end."""
+
+import pytest
+import yaml
+
+from torchrl_delight.study.app import OBJECTIVE
+from torchrl_delight.study.cli import check_command_line
+from torchrl_delight.study.config import ConfigError
+from training import CONFIG_DIR, summary, train_command
+
+MISSING = [
+    (["logger=tensorboard"], "tensorboard", 'logger=tensorboard needs the tensorboard extra, which is not installed: pip install -e ".[tensorboard]"'),
+    (["-m", "hydra/launcher=cluster", "seed=0,1"], "hydra_plugins.hydra_submitit_launcher",
+     'hydra/launcher=cluster needs the slurm extra, which is not installed: pip install -e ".[slurm]"'),
+    (["-m", "hydra/sweeper=optuna", "eta=interval(0.1,10)"], "hydra_plugins.hydra_optuna_sweeper",
+     'hydra/sweeper=optuna needs the optuna extra, which is not installed: pip install -e ".[optuna]"'),
+]
+
+
+@pytest.mark.parametrize("argv, module, message", MISSING)
+def test_a_missing_extra_is_one_line_with_the_install_command_and_nothing_is_written(tmp_path, argv, module, message):
+    run_dir = tmp_path / "run"
+    result = train_command(*argv, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={run_dir}", "episodes=3", cwd=tmp_path, missing=[module])
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == f"error: {message}"
+    assert result.stdout == "" and list(tmp_path.iterdir()) == []
+
+
+def test_the_per_run_check_also_refuses_tensorboard_when_it_is_missing(monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "tensorboard", None)
+    with pytest.raises(ConfigError, match=r'pip install -e "\.\[tensorboard\]"'):
+        check_command_line(["logger=tensorboard", "hydra.run.dir=/nonexistent/x"], CONFIG_DIR)
+
+
+def test_the_up_front_check_tries_an_intervals_bounds_and_every_choice():
+    # 2 bounds x 3 seeds; each combination composed and validated.
+    assert check_command_line(["-m", "eta=interval(0.1,10)", "seed=0,1,2"], CONFIG_DIR) == 6
+    with pytest.raises(ConfigError, match="eta=0 is not allowed: must be a finite positive number"):
+        check_command_line(["-m", "hydra/sweeper=optuna", "eta=interval(0,10)"], CONFIG_DIR)
+    with pytest.raises(ConfigError, match="env.hidden=-1 is not allowed"):
+        check_command_line(["-m", "hydra/sweeper=optuna", "eta=interval(0.1,10)", "env.hidden=choice(64,-1)"], CONFIG_DIR)
+
+
+def test_a_three_trial_optuna_sweep_over_eta_runs_and_reports_the_best_eta(tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    result = train_command(
+        "-m", "hydra/sweeper=optuna", "hydra.sweeper.n_trials=3", "hydra.sweeper.direction=maximize",
+        "hydra.sweeper.sampler.seed=0", "eta=interval(0.1,10)", "episodes=10", f"hydra.sweep.dir={sweep_dir}",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    best = yaml.safe_load((sweep_dir / "optimization_results.yaml").read_text())
+    trials = [summary(path.parent) for path in sweep_dir.rglob("summary.json")]
+    assert len(trials) == 3 and len({t["eta"] for t in trials}) == 3
+    assert all(0.1 <= t["eta"] <= 10 for t in trials)
+    best_trial = max(trials, key=lambda t: t[OBJECTIVE])
+    assert best["best_value"] == pytest.approx(best_trial[OBJECTIVE])
+    assert best["best_params"]["eta"] in {t["eta"] for t in trials}
