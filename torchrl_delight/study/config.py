@@ -17,7 +17,7 @@ from omegaconf import DictConfig
 
 from torchrl_delight.study.envs import REWARD_SHAPINGS, describe
 from torchrl_delight.arguments import GATE_KINDS, is_real_number
-from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, read_summary
+from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
 
 FAMILIES = ("pg", "dqn")
 RESUME_MODES = (False, True, "auto")
@@ -162,8 +162,21 @@ def validate(cfg: DictConfig) -> None:
 
 
 def check_run_dir(run_dir: Path, resume) -> str:
-    """What to do in ``run_dir``: ``"new"``, ``"resume"`` or ``"skip"`` (finished); raises if not allowed."""
-    run_dir = Path(run_dir)
+    """What to do in ``run_dir``: ``"new"``, ``"resume"`` or ``"skip"`` (finished); raises if not allowed.
+
+    A checkpoint to resume from must be a whole archive: a truncated or damaged one
+    is refused here, before anything (``metrics.csv`` included) is touched.
+    """
+    action = _run_dir_action(Path(run_dir), resume)
+    checkpoint = Path(run_dir) / CHECKPOINT_FILE
+    if action == "resume":
+        problem = checkpoint_problem(checkpoint)
+        if problem is not None:
+            raise ConfigError(unreadable_checkpoint(checkpoint, problem))
+    return action
+
+
+def _run_dir_action(run_dir: Path, resume) -> str:
     finished = read_summary(run_dir) is not None
     has_checkpoint = (run_dir / CHECKPOINT_FILE).exists()
     has_run = finished or has_checkpoint or (run_dir / METRICS_FILE).exists()

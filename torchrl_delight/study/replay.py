@@ -102,14 +102,19 @@ class TransitionBuffer:
         """Uniform sampling: nothing to update."""
 
     def state_dict(self) -> dict:
-        return {"arrays": {"/".join(k): v[: self._size].copy() for k, v in self._arrays.items()},
+        """The stored transitions as tensors (a checkpoint is loaded weights-only), cursor and size."""
+        return {"arrays": {"/".join(k): v[: self._size].clone() for k, v in self._tensors.items()},
                 "cursor": self._cursor, "size": self._size}
 
     def load_state_dict(self, state: dict) -> None:
-        for key, array in self._arrays.items():
+        for key, tensor in self._tensors.items():
             stored = state["arrays"]["/".join(key)]
-            array[: len(stored)] = stored
+            tensor[: len(stored)] = torch.as_tensor(stored)
         self._cursor, self._size = state["cursor"], state["size"]
+
+
+# The prioritized sampler's trees of priorities (sums and minima over the leaves).
+SEGMENT_TREES = ("_sum_tree", "_min_tree")
 
 
 class PrioritizedTransitionBuffer:
@@ -160,10 +165,23 @@ class PrioritizedTransitionBuffer:
         self._buffer.update_tensordict_priority(batch)
 
     def state_dict(self) -> dict:
-        return self._buffer.state_dict()
+        """TorchRL's buffer state, with the sampler's segment trees (compiled objects, which a
+        weights-only load refuses) stored as tensors of their leaves."""
+        state = self._buffer.state_dict()
+        sampler = state["_sampler"]
+        leaves = np.arange(self.capacity)
+        trees = {name: torch.as_tensor(sampler[name][leaves]) for name in SEGMENT_TREES}
+        return {**state, "_sampler": {**sampler, **trees}}
 
     def load_state_dict(self, state: dict) -> None:
-        self._buffer.load_state_dict(state)
+        sampler = state["_sampler"]
+        leaves = torch.arange(self.capacity)
+        trees = {}
+        for name in SEGMENT_TREES:
+            tree = type(getattr(self._buffer.sampler, name))(self.capacity)
+            tree[leaves] = sampler[name]
+            trees[name] = tree
+        self._buffer.load_state_dict({**state, "_sampler": {**sampler, **trees}})
 
 
 def make_buffer(capacity: int, obs_size: int, prioritized: bool = False, alpha: float = 0.6, beta: float = 0.4):

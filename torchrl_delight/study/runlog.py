@@ -13,6 +13,7 @@ import math
 import os
 import sys
 import time
+import zipfile
 from collections import deque
 from pathlib import Path
 
@@ -41,6 +42,33 @@ def atomic_write_bytes(path: Path, write) -> None:
         handle.flush()
         os.fsync(handle.fileno())
     os.replace(tmp, path)
+
+
+def checkpoint_problem(path: Path) -> str | None:
+    """Why ``path`` is not a readable checkpoint, or None if its archive is whole (no torch needed).
+
+    A checkpoint is a zip archive (``torch.save``'s format); a truncated or damaged
+    one fails the archive's own CRC checks.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            damaged = archive.testzip()
+    except (OSError, zipfile.BadZipFile, EOFError) as error:
+        return _first_line(error)
+    return f"member {damaged} is damaged" if damaged else None
+
+
+def unreadable_checkpoint(path: Path, reason) -> str:
+    """The one-line message for a checkpoint that cannot be read."""
+    return (
+        f"{path} cannot be read ({_first_line(reason)}): restore it, or delete it and rerun with resume=auto "
+        "to start this run over"
+    )
+
+
+def _first_line(reason) -> str:
+    lines = str(reason).strip().splitlines()
+    return lines[0].strip() if lines else type(reason).__name__
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -1,0 +1,66 @@
+"""Checkpoints: loaded weights-only (a file cannot run code on resume), and a damaged one is one line
+that names it, with metrics.csv left as it was."""
+
+import pytest
+import torch
+
+from training import metrics, train_command, train_in_process, without_wall_time
+
+RESUMABLE = [
+    ("dpg", []),
+    ("delight_dqn", ["method.learning_starts=32"]),
+    ("delight_dqn", ["method.learning_starts=32", "buffer.prioritized=true"]),
+]
+
+
+@pytest.mark.parametrize("method, extra", RESUMABLE)
+def test_a_run_continued_from_its_checkpoint_gives_the_uninterrupted_metrics(tmp_path, method, extra):
+    args = [f"method={method}", "checkpoint_every=3", *extra]
+    train_in_process(tmp_path / "full", *args, "episodes=6")
+    train_in_process(tmp_path / "cut", *args, "episodes=3")
+    # Every entry of the checkpoint is a tensor or a plain container.
+    torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=True)
+    train_in_process(tmp_path / "cut", *args, "episodes=6", "resume=true")
+    assert without_wall_time(metrics(tmp_path / "cut")) == without_wall_time(metrics(tmp_path / "full"))
+
+
+def interrupted_run(run_dir):
+    train_in_process(run_dir, "episodes=4", "checkpoint_every=2")
+    (run_dir / "summary.json").unlink()  # as if killed after its last checkpoint
+    return (run_dir / "metrics.csv").read_bytes()
+
+
+def assert_refused_in_one_line(result, run_dir, metrics_before):
+    assert result.returncode == 2, result.stderr
+    message = result.stderr.strip()
+    assert message.splitlines() == [message]
+    assert message.startswith(f"error: {run_dir / 'checkpoint.pt'} cannot be read (")
+    assert message.endswith("restore it, or delete it and rerun with resume=auto to start this run over")
+    assert (run_dir / "metrics.csv").read_bytes() == metrics_before
+    assert not (run_dir / "summary.json").exists()
+
+
+@pytest.mark.parametrize("resume", ["true", "auto"])
+def test_a_truncated_checkpoint_is_refused_in_one_line_and_metrics_are_untouched(tmp_path, resume):
+    before = interrupted_run(tmp_path)
+    checkpoint = tmp_path / "checkpoint.pt"
+    checkpoint.write_bytes(checkpoint.read_bytes()[: checkpoint.stat().st_size // 2])
+    result = train_command("episodes=6", "checkpoint_every=2", f"resume={resume}", f"hydra.run.dir={tmp_path}")
+    assert_refused_in_one_line(result, tmp_path, before)
+
+
+class _RunsCodeWhenUnpickled:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (self.marker.__class__.touch, (self.marker,))
+
+
+def test_a_checkpoint_holding_other_objects_is_refused_without_running_them(tmp_path):
+    before = interrupted_run(tmp_path)
+    marker = tmp_path / "code-ran"
+    torch.save({"episode": 2, "payload": _RunsCodeWhenUnpickled(marker)}, tmp_path / "checkpoint.pt")
+    result = train_command("episodes=6", "checkpoint_every=2", "resume=true", f"hydra.run.dir={tmp_path}")
+    assert_refused_in_one_line(result, tmp_path, before)
+    assert not marker.exists()
