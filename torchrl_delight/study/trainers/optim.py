@@ -1,4 +1,9 @@
-"""Fused Adam with a step that skips ``torch.optim``'s per-call bookkeeping.
+"""The study's optimizer: fused Adam with a step that skips ``torch.optim``'s per-call bookkeeping.
+
+Part of the application, not of the delight-gate library: it calls torch's private
+ops ``torch._fused_adam_`` and ``torch._foreach_add_``, whose signatures torch may
+change in any release, and it is tested only against the pinned torch (2.14.x,
+``constraints.txt``). ``optim.fused=false`` trains with ``torch.optim.Adam`` instead.
 
 For a small network, ``torch.optim.Adam(fused=True).step()`` spends most of its
 time in Python around one fused kernel: the profiling wrapper and hook loops,
@@ -16,6 +21,9 @@ from torch.optim import optimizer as _optimizer_module
 
 class LeanAdam(Adam):
     """``torch.optim.Adam(fused=True)`` whose ``step()`` calls the fused kernel directly.
+
+    It depends on torch's private ``torch._fused_adam_`` op and is covered only for
+    the pinned torch range (2.14.x); see the module docstring.
 
     The parameters, state and ``state_dict`` are those of ``torch.optim.Adam`` with
     ``fused=True``, and every step gives bitwise the same parameters. Where the
