@@ -271,3 +271,38 @@ def test_diagnostics_off_returns_only_the_losses_and_the_same_values():
     assert len(with_diagnostics.out_keys) == 7 and set(with_diagnostics.out_keys) <= set(out_with.keys())
     for key in without.out_keys:
         torch.testing.assert_close(out_with[key], out_without[key])
+
+
+def episodes_batch(shape, n_obs=4, seed=0):
+    """Random transitions of shape ``shape`` (time last) with episode ends, truncations and terminations."""
+    generator = torch.Generator().manual_seed(seed)
+    done = torch.rand(*shape, 1, generator=generator) < 0.15
+    terminated = done & (torch.rand(*shape, 1, generator=generator) < 0.6)
+    return TensorDict({
+        "observation": torch.randn(*shape, n_obs, generator=generator),
+        "action": nn.functional.one_hot(torch.randint(N_ACT, shape, generator=generator), N_ACT),
+        "next": {
+            "observation": torch.randn(*shape, n_obs, generator=generator),
+            "reward": torch.randn(*shape, 1, generator=generator),
+            "done": done,
+            "terminated": terminated,
+        },
+    }, list(shape))
+
+
+@pytest.mark.parametrize("shape", [(40,), (3, 25)])
+def test_direct_td1_returns_match_torchrls_td1_estimator(shape):
+    loss = DelightReinforceLoss(discrete_actor(), critic())
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=0.95)
+    batch = episodes_batch(shape)
+    ours = batch.clone()
+    loss._write_td1_advantage(ours)
+    theirs = batch.clone()
+    loss.value_estimator(theirs, params=loss.critic_network_params.detach(), target_params=loss.target_critic_network_params)
+    for key in ("advantage", "value_target", "state_value"):
+        torch.testing.assert_close(ours[key], theirs[key], rtol=1e-5, atol=1e-5)
+    # the loss takes the direct route and gives TorchRL's estimator's losses
+    via_estimator = loss(theirs)  # the estimator's advantage, reused
+    direct = loss(batch.clone())
+    for key in ("loss_actor", "loss_value"):
+        torch.testing.assert_close(direct[key], via_estimator[key], rtol=1e-5, atol=1e-5)

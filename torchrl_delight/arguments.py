@@ -19,19 +19,44 @@ def check_gate_arguments(
     threshold=0.0,
     surprisal_clip=None,
 ) -> None:
-    """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed."""
-    if not is_real_number(eta) or not math.isfinite(eta) or eta <= 0:
-        raise ValueError(f"eta must be a finite positive number, got {eta!r}")
+    """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed.
+
+    ``eta`` and ``threshold`` may also be tensors (one value per group of a grouped
+    batch); every entry is checked.
+    """
+    if not _all_entries(eta, lambda x: math.isfinite(x) and x > 0):
+        raise ValueError(f"eta must be a finite positive number{_or_tensor(eta)}, got {_shown(eta)}")
     if gate not in GATE_KINDS:
         raise ValueError(f"gate must be one of {', '.join(GATE_KINDS)}; got {gate!r}")
-    if not is_real_number(threshold) or not math.isfinite(threshold):
-        raise ValueError(f"threshold must be a finite number, got {threshold!r}")
+    if not _all_entries(threshold, math.isfinite):
+        raise ValueError(f"threshold must be a finite number{_or_tensor(threshold)}, got {_shown(threshold)}")
     if surprisal_clip is not None and (
         not is_real_number(surprisal_clip) or not math.isfinite(surprisal_clip) or surprisal_clip <= 0
     ):
         raise ValueError(
             f"surprisal_clip must be None or a finite positive number, got {surprisal_clip!r}"
         )
+
+
+def _is_tensor(value) -> bool:
+    # Duck-typed, so that this module never imports torch itself.
+    return type(value).__name__ in ("Tensor", "Parameter") and hasattr(value, "tolist")
+
+
+def _all_entries(value, test) -> bool:
+    """``test`` holds for the number ``value``, or for every entry of a non-empty real tensor ``value``."""
+    if _is_tensor(value):
+        entries = value.detach().flatten().tolist()
+        return bool(entries) and all(is_real_number(x) and test(x) for x in entries)
+    return is_real_number(value) and test(value)
+
+
+def _or_tensor(value) -> str:
+    return " (every entry of a tensor)" if _is_tensor(value) else ""
+
+
+def _shown(value) -> str:
+    return f"tensor {value.detach().flatten().tolist()}" if _is_tensor(value) else repr(value)
 
 
 def is_real_number(value) -> bool:

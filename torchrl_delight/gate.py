@@ -47,19 +47,20 @@ def delight(advantage: torch.Tensor, surprisal: torch.Tensor) -> torch.Tensor:
 
 def delight_gate(
     chi: torch.Tensor,
-    eta: float = 1.0,
+    eta: float | torch.Tensor = 1.0,
     kind: str = "sigmoid",
-    threshold: float = 0.0,
+    threshold: float | torch.Tensor = 0.0,
 ) -> torch.Tensor:
     """The detached gate weight for delight ``chi``.
 
     Args:
         chi: delight, any shape.
-        eta: temperature, a finite positive number.
+        eta: temperature, a finite positive number, or a tensor of them aligned with
+            ``chi``'s leading dimensions (one per group of a grouped batch).
         kind: ``"sigmoid"`` (``sigmoid((chi - threshold) / eta)``), ``"hard"`` (its
             ``eta -> 0`` limit, ``1[chi > threshold]``) or ``"none"`` (constant 1,
             the ungated baseline).
-        threshold: the paper's reference-code ``lam``.
+        threshold: the paper's reference-code ``lam`` (a number, or a tensor like ``eta``).
 
     Returns:
         a tensor shaped like ``chi`` with values in ``[0, 1]``; always finite for
@@ -69,33 +70,60 @@ def delight_gate(
     return apply_gate(chi, eta, kind, threshold)
 
 
-def apply_gate(chi: torch.Tensor, eta: float, kind: str, threshold: float) -> torch.Tensor:
-    """:func:`delight_gate` without the argument checks, for arguments checked once up front."""
+def apply_gate(chi: torch.Tensor, eta, kind: str, threshold) -> torch.Tensor:
+    """:func:`delight_gate` without the argument checks, for arguments checked once up front.
+
+    ``eta`` and ``threshold`` may be tensors of one value per group, aligned with
+    ``chi``'s leading dimensions (shape ``[K]`` for a ``[K, T, 1]`` delight).
+    """
     chi = chi.detach()
     if kind == "none":
         return torch.ones_like(chi)
+    if isinstance(threshold, torch.Tensor):
+        threshold = _align(threshold, chi)
     if kind == "hard":
         return (chi > threshold).to(chi.dtype)
+    if isinstance(eta, torch.Tensor):
+        eta = _align(eta, chi)
+    elif not threshold:
+        return torch.sigmoid(chi / eta)
     # torch.sigmoid maps +-inf to 1/0, so an overflowing ratio stays finite.
-    return torch.sigmoid((chi - threshold) / eta if threshold else chi / eta)
+    return torch.sigmoid((chi - threshold) / eta)
 
 
-def masked_mean(value: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-    """Mean over the entries where ``mask`` is true (all entries if ``mask`` is None)."""
+def masked_mean(value: torch.Tensor, mask: torch.Tensor | None = None, group_dims: int = 0) -> torch.Tensor:
+    """Mean over the entries where ``mask`` is true (all entries if ``mask`` is None).
+
+    With ``group_dims=g``, one mean per index of the first ``g`` dimensions (shape
+    ``value.shape[:g]``): the groups of a batch whose leading dimensions index
+    independent members (an ensemble, a population of runs, agents).
+    """
+    dims = tuple(range(group_dims, value.ndim))
     if mask is None:
-        return value.mean()
+        return value.mean(dims) if dims else value
     value = torch.where(mask, value, torch.zeros_like(value))
-    return value.sum() / mask.sum().clamp_min(1)
+    count = mask.expand_as(value).sum(dims) if dims else mask.to(value.dtype)
+    return (value.sum(dims) if dims else value) / count.clamp_min(1)
 
 
-def standardize(value: torch.Tensor, mask: torch.Tensor | None = None, eps: float = 1e-8) -> torch.Tensor:
-    """``(value - mean) / (std + eps)`` over the unmasked entries; masked entries become 0."""
-    mean = masked_mean(value, mask)
-    var = masked_mean((value - mean).pow(2), mask)
+def standardize(
+    value: torch.Tensor, mask: torch.Tensor | None = None, eps: float = 1e-8, group_dims: int = 0
+) -> torch.Tensor:
+    """``(value - mean) / (std + eps)`` over the unmasked entries; masked entries become 0.
+
+    With ``group_dims=g``, each index of the first ``g`` dimensions is standardised on its own.
+    """
+    mean = _align(masked_mean(value, mask, group_dims), value)
+    var = _align(masked_mean((value - mean).pow(2), mask, group_dims), value)
     result = (value - mean) / (var.sqrt() + eps)
     if mask is not None:
         result = torch.where(mask, result, torch.zeros_like(result))
     return result
+
+
+def _align(per_group: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """A per-group tensor (leading dims of ``like``) with trailing singleton dims, to broadcast against ``like``."""
+    return per_group.reshape(per_group.shape + (1,) * (like.ndim - per_group.ndim))
 
 
 def gate_diagnostics(
@@ -103,18 +131,22 @@ def gate_diagnostics(
     chi: torch.Tensor,
     surprisal: torch.Tensor,
     mask: torch.Tensor | None = None,
+    group_dims: int = 0,
     **extra: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
     """Detached batch means of a gated update, for logging beside the losses.
 
     ``extra`` per-sample tensors (shaped like ``weight``) are averaged the same way,
-    under their own names, in the same single reduction.
+    under their own names, in the same single reduction. With ``group_dims=g`` each
+    mean has shape ``weight.shape[:g]``, one per group.
     """
     names = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", *extra]
     columns = torch.stack([weight, (weight > 0.5).to(weight.dtype), chi, surprisal, *extra.values()]).detach()
+    groups = columns.shape[1 : 1 + group_dims]
+    flat = columns.reshape(len(names), *groups, -1)
     if mask is None:
-        means = (columns if columns.ndim == 2 else columns.reshape(len(names), -1)).mean(-1)
+        means = flat.mean(-1)
     else:
-        columns = torch.where(mask, columns, torch.zeros_like(columns))
-        means = columns.reshape(len(names), -1).sum(-1) / mask.sum().clamp_min(1)
+        mask = mask.expand_as(weight).reshape(*groups, -1)
+        means = torch.where(mask, flat, torch.zeros_like(flat)).sum(-1) / mask.sum(-1).clamp_min(1)
     return dict(zip(names, means.unbind()))

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.utils import unravel_key_list
 
-from torchrl_delight.gate import apply_gate, check_gate_arguments
+from torchrl_delight.gate import apply_gate, check_gate_arguments, masked_mean
 
 DIAGNOSTIC_KEYS = ("gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy")
 
@@ -16,6 +16,13 @@ class GateSettings:
 
     They are plain attributes, not buffers, so ``loss.eta = 0.5`` takes effect on
     the next forward without rebuilding the module or its optimizer.
+
+    Grouped batches: with ``group_dims=g`` the first ``g`` batch dimensions index
+    independent groups (the members of an ensemble or a population of runs, agents),
+    and each group is its own batch: advantages are standardised per group, losses
+    and diagnostics are reduced per group (shape ``batch_size[:g]``; sum them to
+    train every group at once), and ``eta``/``threshold`` may be tensors with one
+    value per group (shape ``batch_size[:g]``).
 
     A loss names its output's keys in two class attributes, ``loss_keys`` (its
     TorchRL base class's ``out_keys``, in their order, always there) and
@@ -34,9 +41,12 @@ class GateSettings:
     diagnostic_keys: tuple[str, ...] = ()
     _selected_out_keys: list | None = None
 
-    def _init_gate(self, eta, gate, threshold, diagnostics=True) -> None:
+    def _init_gate(self, eta, gate, threshold, diagnostics=True, group_dims=0) -> None:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
-        self._eta, self._gate, self._threshold = float(eta), gate, float(threshold)
+        if not (isinstance(group_dims, int) and not isinstance(group_dims, bool) and group_dims >= 0):
+            raise ValueError(f"group_dims must be an integer >= 0, got {group_dims!r}")
+        self._eta, self._gate, self._threshold = _setting(eta), gate, _setting(threshold)
+        self.group_dims = group_dims
         self.diagnostics = diagnostics
 
     def _available_out_keys(self) -> list[str]:
@@ -106,13 +116,14 @@ class GateSettings:
         self._diagnostics = value
 
     @property
-    def eta(self) -> float:
+    def eta(self) -> float | torch.Tensor:
+        """The temperature: a number, or a tensor of one per group (``group_dims``)."""
         return self._eta
 
     @eta.setter
     def eta(self, value) -> None:
         check_gate_arguments(eta=value)
-        self._eta = float(value)
+        self._eta = _setting(value)
 
     @property
     def gate(self) -> str:
@@ -124,17 +135,34 @@ class GateSettings:
         self._gate = value
 
     @property
-    def threshold(self) -> float:
+    def threshold(self) -> float | torch.Tensor:
         return self._threshold
 
     @threshold.setter
     def threshold(self, value) -> None:
         check_gate_arguments(threshold=value)
-        self._threshold = float(value)
+        self._threshold = _setting(value)
 
     def gate_weight(self, chi: torch.Tensor) -> torch.Tensor:
         """The detached gate for delight ``chi`` under this loss's settings."""
         return apply_gate(chi, self._eta, self._gate, self._threshold)
+
+
+def _setting(value) -> float | torch.Tensor:
+    """A checked gate setting as stored: a float, or a detached float tensor (one value per group)."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().to(torch.get_default_dtype()).clone()
+    return float(value)
+
+
+def group_reduce(value: torch.Tensor, mask: torch.Tensor | None, group_dims: int, reduction: str) -> torch.Tensor:
+    """``"mean"`` or ``"sum"`` of a per-sample loss over its unmasked entries, one per group."""
+    if reduction == "mean":
+        return masked_mean(value, mask, group_dims)
+    if reduction == "sum":
+        kept = value if mask is None else torch.where(mask, value, torch.zeros_like(value))
+        return kept.sum(tuple(range(group_dims, value.ndim)))
+    raise ValueError(f"reduction must be mean, sum or none with group_dims, got {reduction!r}")
 
 
 def loss_output(values: dict[str, torch.Tensor]) -> TensorDict:

@@ -10,8 +10,10 @@ from tensordict import TensorDictBase, is_tensor_collection
 from tensordict.nn import CompositeDistribution, dispatch
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
+from torchrl.objectives.value import TD1Estimator
 
-from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, loss_output
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, loss_output
+from torchrl_delight.objectives.returns import td1_returns
 from torchrl_delight.gate import (
     check_gate_arguments,
     delight,
@@ -116,11 +118,12 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         surprisal_clip: float | None = None,
         normalize_advantage: bool = False,
         diagnostics: bool = True,
+        group_dims: int = 0,
         **kwargs,
     ) -> None:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip)
         super().__init__(actor_network, critic_network, **kwargs)
-        self._init_gate(eta, gate, threshold, diagnostics)
+        self._init_gate(eta, gate, threshold, diagnostics, group_dims)
         self.surprisal_clip = surprisal_clip
         self.normalize_advantage = bool(normalize_advantage)
 
@@ -133,7 +136,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             log_prob = log_prob.unsqueeze(-1)
         mask = self._valid_mask(tensordict, like=log_prob)
         if self.normalize_advantage:
-            advantage = standardize(advantage, mask)
+            advantage = standardize(advantage, mask, group_dims=self.group_dims)
 
         ell = surprisal(log_prob.detach(), self.surprisal_clip)
         chi = delight(advantage, ell)
@@ -142,18 +145,21 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
 
         loss_value, value_clip_fraction = self.loss_critic(tensordict)
         losses = {"loss_actor": loss_actor, "loss_value": loss_value}
-        out = {name: self._reduce_loss(value, tensordict).squeeze(-1) for name, value in losses.items()}
+        out = {name: self._reduced(value, tensordict, mask) for name, value in losses.items()}
         if value_clip_fraction is not None:
             out["value_clip_fraction"] = value_clip_fraction
         if diagnose:
-            out.update(gate_diagnostics(weight, chi, ell, mask))
-            out["entropy"] = _mean_entropy(entropy, mask)
+            out.update(gate_diagnostics(weight, chi, ell, mask, group_dims=self.group_dims))
+            out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
         return loss_output(self._selected(out))
 
     def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
         # As in ReinforceLoss: an advantage already in the batch is reused.
         advantage = tensordict.get(self.tensor_keys.advantage, None)
-        if advantage is None:
+        if advantage is None and not self.delay_value and _is_plain(self.value_estimator, TD1Estimator):
+            self._write_td1_advantage(tensordict)
+            advantage = tensordict.get(self.tensor_keys.advantage)
+        elif advantage is None:
             self.value_estimator(
                 tensordict,
                 params=self.critic_network_params.detach() if self.functional else None,
@@ -161,6 +167,44 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             )
             advantage = tensordict.get(self.tensor_keys.advantage)
         return advantage
+
+    def _write_td1_advantage(self, tensordict: TensorDictBase) -> None:
+        """What the plain TD(1) estimator writes (advantage, value target, state value), computed directly.
+
+        ``V(s)`` and ``V(s')`` come from one critic call on the batch's states and next
+        states stacked along time; the returns from :func:`td1_returns`.
+        """
+        estimator = self.value_estimator
+        keys = estimator.tensor_keys
+        critic_in = self.critic_network.in_keys
+        time_dim = tensordict.ndim - 1
+        states = torch.cat(
+            [tensordict.select(*critic_in), tensordict.get("next").select(*critic_in)], dim=time_dim
+        )
+        with torch.no_grad(), (
+            self.critic_network_params.detach().to_module(self.critic_network)
+            if self.functional
+            else contextlib.nullcontext()
+        ):
+            values = self.critic_network(states).get(keys.value)
+        value, next_value = values.chunk(2, dim=time_dim)
+        terminated = tensordict.get(("next", keys.terminated), None)
+        done = tensordict.get(("next", keys.done))
+        reward = tensordict.get(("next", keys.reward))
+        gamma = float(estimator.gamma)
+        target = td1_returns(
+            reward, next_value, done, done if terminated is None else terminated, gamma,
+            time_dim=time_dim - reward.ndim,
+        )
+        tensordict.set(keys.value_target, target)
+        tensordict.set(keys.advantage, target - value)
+        tensordict.set(keys.value, value)
+
+    def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, mask: torch.Tensor | None) -> torch.Tensor:
+        """A per-sample loss reduced as ``ReinforceLoss`` does, or per group with ``group_dims``."""
+        if not self.group_dims or self.reduction == "none":
+            return self._reduce_loss(value, tensordict).squeeze(-1)
+        return group_reduce(value, mask, self.group_dims, self.reduction)
 
     def _log_prob_and_entropy(self, tensordict: TensorDictBase, with_entropy: bool = True):
         """Log-probabilities of the taken actions, and the policy's entropy (None if not wanted or not defined)."""
@@ -198,12 +242,22 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         return mask
 
 
-def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None) -> torch.Tensor:
+def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group_dims: int = 0) -> torch.Tensor:
     if entropy is None:
-        return torch.tensor(float("nan"))
+        groups = mask.shape[:group_dims] if mask is not None else ()
+        return torch.full(groups, float("nan"))
     entropy = entropy.detach()
     if mask is not None:
         while entropy.ndim < mask.ndim:
             entropy = entropy.unsqueeze(-1)
         mask = mask.expand_as(entropy) if mask.shape != entropy.shape else mask
-    return masked_mean(entropy, mask)
+    return masked_mean(entropy, mask, group_dims)
+
+
+def _is_plain(estimator, kind) -> bool:
+    """``estimator`` is ``kind`` itself (a subclass may compute something else) with no reward averaging."""
+    return (
+        isinstance(estimator, kind)
+        and type(estimator).value_estimate is kind.value_estimate
+        and not getattr(estimator, "average_rewards", False)
+    )

@@ -1,0 +1,92 @@
+"""Grouped batches (``group_dims=1``): a leading member dimension, each member its own batch,
+as for an ensemble or a population of runs trained in one process."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torch import nn
+from torchrl.objectives import ValueEstimators
+
+from helpers import N_ACT, critic, discrete_actor
+from torchrl_delight import DelightReinforceLoss
+
+LENGTHS = (20, 13, 7)  # each member's episode; shorter ones are padded to 20
+
+
+def member_episode(length, seed):
+    generator = torch.Generator().manual_seed(seed)
+    done = torch.zeros(length, 1, dtype=torch.bool)
+    done[-1] = True
+    return TensorDict({
+        "observation": torch.randn(length, 4, generator=generator),
+        "action": nn.functional.one_hot(torch.randint(N_ACT, (length,), generator=generator), N_ACT),
+        "next": {
+            "observation": torch.randn(length, 4, generator=generator),
+            "reward": torch.randn(length, 1, generator=generator),
+            "done": done,
+            "terminated": done.clone() if seed % 2 else torch.zeros_like(done),  # one truncated episode
+        },
+    }, [length])
+
+
+def padded(episodes):
+    """The members' episodes as one ``[K, T]`` batch, padded after each episode's end, with TorchRL's mask."""
+    longest = max(e.shape[0] for e in episodes)
+    rows = []
+    for episode in episodes:
+        pad = longest - episode.shape[0]
+        row = torch.cat([episode, episode[-1:].expand(pad).clone()]) if pad else episode.clone()
+        mask = torch.arange(longest) < episode.shape[0]
+        row.set(("collector", "mask"), mask)
+        row.set(("next", "done"), row.get(("next", "done")) | ~mask.unsqueeze(-1))
+        row.set(("next", "terminated"), row.get(("next", "terminated")) | ~mask.unsqueeze(-1))
+        rows.append(row)
+    return torch.stack(rows)
+
+
+def make_loss(**kwargs):
+    torch.manual_seed(0)
+    loss = DelightReinforceLoss(discrete_actor(), critic(), **kwargs)
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
+    return loss
+
+
+@pytest.mark.parametrize("normalize_advantage", [False, True])
+def test_each_group_gets_the_loss_and_gradient_of_its_own_batch(normalize_advantage):
+    episodes = [member_episode(n, seed) for seed, n in enumerate(LENGTHS)]
+    etas = torch.tensor([0.3, 1.0, 5.0])
+    grouped = make_loss(eta=etas, group_dims=1, normalize_advantage=normalize_advantage)
+    out = grouped(padded(episodes))
+    assert out["loss_actor"].shape == out["gate_mean"].shape == out["entropy"].shape == (3,)
+    out["loss_actor"].sum().add(out["loss_value"].sum()).backward()
+
+    gradient_sum = None
+    for k, episode in enumerate(episodes):
+        solo = make_loss(eta=float(etas[k]), normalize_advantage=normalize_advantage)
+        solo_out = solo(episode.clone())
+        for key in solo_out.keys():
+            torch.testing.assert_close(out[key][k], solo_out[key], rtol=1e-5, atol=1e-6)
+        (solo_out["loss_actor"] + solo_out["loss_value"]).backward()
+        grads = [p.grad for p in solo.parameters()]
+        gradient_sum = grads if gradient_sum is None else [a + b for a, b in zip(gradient_sum, grads)]
+    for mine, expected in zip(grouped.parameters(), gradient_sum):
+        torch.testing.assert_close(mine.grad, expected, rtol=1e-5, atol=1e-6)
+
+
+def test_a_group_with_no_valid_step_contributes_nothing():
+    episodes = [member_episode(n, seed) for seed, n in enumerate(LENGTHS)]
+    batch = padded(episodes)
+    batch.get(("collector", "mask"))[1] = False
+    out = make_loss(group_dims=1)(batch)
+    assert out["loss_actor"][1] == 0 and out["loss_value"][1] == 0
+    assert torch.isfinite(out["gate_mean"]).all()
+
+
+def test_group_settings_are_checked():
+    with pytest.raises(ValueError, match="group_dims must be an integer >= 0, got -1"):
+        make_loss(group_dims=-1)
+    with pytest.raises(ValueError, match=r"eta must be a finite positive number \(every entry of a tensor\), got tensor \[1.0, 0.0\]"):
+        make_loss(eta=torch.tensor([1.0, 0.0]), group_dims=1)
+    loss = make_loss(group_dims=1)
+    with pytest.raises(ValueError, match="threshold must be a finite number"):
+        loss.threshold = torch.tensor([0.0, float("nan")])
