@@ -18,21 +18,34 @@ from torchrl_delight.study.collectors import (
 )
 from torchrl_delight.study.envs import shaped_reward, terrain_height
 from torchrl_delight.study.envs.transforms import RewardShaping, make_torchrl_env
-from torchrl_delight.study.modules import logits_module, make_actor, make_critic, make_q_network, q_module
+from helpers import critic as helper_critic
+from helpers import discrete_actor
+from torchrl_delight.study.modules import logits_module, make_actor, make_q_network, q_module
 from torchrl_delight.study.replay import PrioritizedTransitionBuffer, TransitionBuffer
 from training import train_in_process
+
+
+def fast_collector(env_id, actor, seeds, n_envs=1, shaping="none", deterministic=False):
+    return FastEpisodeCollector(env_id, logits_module(actor), seeds, n_envs, shaping, deterministic=deterministic)
+
+
+def member_batch(batch, k):
+    """Member k's steps of a population batch (its padding dropped), as a TorchRL batch."""
+    row = batch[k]
+    return row[row["collector", "mask"]].exclude(("collector", "mask"))
 
 
 @pytest.mark.parametrize("env_id, shaping", [("CartPole-v1", "none"), ("MountainCar-v0", "speed_height_goal")])
 @pytest.mark.parametrize("n_envs", [1, 3])
 def test_fast_and_torchrl_episode_batches_are_equal_under_a_deterministic_policy(env_id, shaping, n_envs):
-    actor = make_actor(4 if env_id == "CartPole-v1" else 2, 2 if env_id == "CartPole-v1" else 3, 32)
-    fast = FastEpisodeCollector(env_id, logits_module(actor), n_envs=n_envs, reward_shaping=shaping, seed=3, deterministic=True)
+    n_obs, n_act = (4, 2) if env_id == "CartPole-v1" else (2, 3)
+    actor = make_actor(n_obs, n_act, 32, [3])
+    fast = fast_collector(env_id, actor, [3], n_envs, shaping, deterministic=True)
     torchrl = TorchRLEpisodeCollector(env_id, actor, n_envs=1, reward_shaping=shaping, seed=3, deterministic=True)
     # The fast path steps n_envs environments side by side; compare its first one, batch by batch.
-    fast_batch = fast.collect()
+    fast_batch = member_batch(fast.collect([n_envs])[0], 0)
     first_episode = fast_batch[fast_batch["collector", "traj_ids"] == fast_batch["collector", "traj_ids"][0]]
-    torchrl_batch = torchrl.collect()
+    torchrl_batch = member_batch(torchrl.collect([1])[0], 0)
     assert set(first_episode.keys(True, True)) <= set(torchrl_batch.keys(True, True))
     assert first_episode.shape == torchrl_batch.shape
     for key in first_episode.keys(True, True):
@@ -42,39 +55,56 @@ def test_fast_and_torchrl_episode_batches_are_equal_under_a_deterministic_policy
 
 
 def test_fast_episode_batch_layout():
-    actor = make_actor(4, 2, 16)
-    batch = FastEpisodeCollector("CartPole-v1", logits_module(actor), n_envs=4, seed=0).collect()
-    stats = episode_stats(batch)
-    assert len(stats) == 4 and sum(s.length for s in stats) == batch.shape[0]
-    done = batch["next", "done"].squeeze(-1)
-    assert done.sum() == 4 and torch.equal(done, batch["next", "terminated"].squeeze(-1) | batch["next", "truncated"].squeeze(-1))
-    # within an episode, the next observation is the following step's observation
-    same_episode = batch["collector", "traj_ids"][1:] == batch["collector", "traj_ids"][:-1]
-    assert torch.equal(batch["next", "observation"][:-1][same_episode], batch["observation"][1:][same_episode])
-    assert all(s.true_return == s.length for s in stats)  # CartPole: +1 per step
+    actor = make_actor(4, 2, 16, [0, 1])
+    batch, stats = fast_collector("CartPole-v1", actor, [0, 1], n_envs=3).collect([3, 2])
+    assert batch.shape[0] == 2 and [len(s) for s in stats] == [3, 2]
+    mask = batch["collector", "mask"]
+    assert mask.sum(-1).tolist() == [sum(s.length for s in member) for member in stats]
+    assert batch.shape[1] == max(mask.sum(-1).tolist())  # padded to the longest member
+    for k in range(2):
+        member = member_batch(batch, k)
+        done = member["next", "done"].squeeze(-1)
+        assert done.sum() == len(stats[k]) and bool(done[-1])
+        assert torch.equal(done, member["next", "terminated"].squeeze(-1) | member["next", "truncated"].squeeze(-1))
+        # within an episode, the next observation is the following step's observation
+        same_episode = member["collector", "traj_ids"][1:] == member["collector", "traj_ids"][:-1]
+        assert torch.equal(member["next", "observation"][:-1][same_episode], member["observation"][1:][same_episode])
+        assert all(s.true_return == s.length for s in stats[k])  # CartPole: +1 per step
+        assert episode_stats(member) == stats[k]
+
+
+def test_a_member_that_sits_out_takes_no_step_and_others_are_unaffected():
+    seeds = [0, 1]
+    together = fast_collector("CartPole-v1", make_actor(4, 2, 16, seeds), seeds)
+    alone = fast_collector("CartPole-v1", make_actor(4, 2, 16, [1]), [1])
+    batch, stats = together.collect([0, 1])
+    assert stats[0] == [] and not batch["collector", "mask"][0].any()
+    solo_batch, solo_stats = alone.collect([1])
+    assert stats[1] == solo_stats[0]
+    assert torch.equal(member_batch(batch, 1)["action"], member_batch(solo_batch, 0)["action"])
 
 
 def episode_collector(path, n_envs=3, deterministic=True):
-    torch.manual_seed(0)
-    actor = make_actor(4, 2, 16)
+    actor = make_actor(4, 2, 16, [0])
     if path == "fast":
-        return FastEpisodeCollector("CartPole-v1", logits_module(actor), n_envs=n_envs, seed=0, deterministic=deterministic)
+        return fast_collector("CartPole-v1", actor, [0], n_envs, deterministic=deterministic)
     return TorchRLEpisodeCollector("CartPole-v1", actor, n_envs=n_envs, seed=0, deterministic=deterministic)
 
 
 @pytest.mark.parametrize("path", ["fast", "torchrl"])
 def test_a_smaller_batch_holds_the_first_episodes_a_full_one_would(path):
     full_collector, partial_collector = episode_collector(path), episode_collector(path)
-    full, partial = full_collector.collect(), partial_collector.collect(2)
-    assert len(episode_stats(full)) == 3 and len(episode_stats(partial)) == 2
+    (full, full_stats), (partial, partial_stats) = full_collector.collect([3]), partial_collector.collect([2])
+    full, partial = member_batch(full, 0), member_batch(partial, 0)
+    assert len(full_stats[0]) == 3 and len(partial_stats[0]) == 2
     first_two = full[: partial.shape[0]]
     assert int(first_two["next", "done"].sum()) == 2 and bool(first_two["next", "done"][-1])
     for key in ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done")):
         assert torch.equal(partial[key], first_two[key]), key
-    following = partial_collector.collect()
+    following = member_batch(partial_collector.collect([3])[0], 0)
     assert following["collector", "traj_ids"].unique().tolist()[0] > partial["collector", "traj_ids"].max()
-    with pytest.raises(ValueError, match="n_episodes must be between 1 and 3 .*, got 4"):
-        partial_collector.collect(4)
+    with pytest.raises(ValueError, match="n_episodes must be between . and 3 .*, got 4"):
+        partial_collector.collect([4])
     full_collector.close(), partial_collector.close()
 
 
@@ -83,8 +113,8 @@ def test_a_smaller_first_batch_still_seeds_every_environment():
     runs = []
     for _ in range(2):
         collector = episode_collector("fast", deterministic=False)
-        collector.collect(1)
-        runs.append(collector.collect())
+        collector.collect([1])
+        runs.append(collector.collect([3])[0])
         collector.close()
     assert torch.equal(runs[0]["observation"], runs[1]["observation"])
 
@@ -168,9 +198,9 @@ def test_reward_shaping_function_and_transform_agree():
 
 
 def test_torchrl_collector_over_gymenv_feeds_delight_reinforce_loss():
-    env = GymEnv("CartPole-v1", categorical_action_encoding=True)
+    env = GymEnv("CartPole-v1")  # one-hot actions, as the TorchRL actor below samples them
     env.set_seed(0)
-    actor, critic = make_actor(4, 2, 32), make_critic(4, 32)
+    actor, critic = discrete_actor(4, 2), helper_critic(4)
     loss = DelightReinforceLoss(actor, critic, eta=1.0)
     loss.make_value_estimator(ValueEstimators.TD1, gamma=0.99)
     optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)

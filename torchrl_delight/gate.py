@@ -102,7 +102,7 @@ def masked_mean(value: torch.Tensor, mask: torch.Tensor | None = None, group_dim
     if mask is None:
         return value.mean(dims) if dims else value
     value = torch.where(mask, value, torch.zeros_like(value))
-    count = mask.expand_as(value).sum(dims) if dims else mask.to(value.dtype)
+    count = mask.expand_as(value).sum(dims) if dims else mask.expand_as(value).to(value.dtype)
     return (value.sum(dims) if dims else value) / count.clamp_min(1)
 
 
@@ -142,11 +142,4 @@ def gate_diagnostics(
     """
     names = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", *extra]
     columns = torch.stack([weight, (weight > 0.5).to(weight.dtype), chi, surprisal, *extra.values()]).detach()
-    groups = columns.shape[1 : 1 + group_dims]
-    flat = columns.reshape(len(names), *groups, -1)
-    if mask is None:
-        means = flat.mean(-1)
-    else:
-        mask = mask.expand_as(weight).reshape(*groups, -1)
-        means = torch.where(mask, flat, torch.zeros_like(flat)).sum(-1) / mask.sum(-1).clamp_min(1)
-    return dict(zip(names, means.unbind()))
+    return dict(zip(names, masked_mean(columns, mask, group_dims + 1).unbind()))

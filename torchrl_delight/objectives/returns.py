@@ -47,8 +47,12 @@ def td1_returns(
     cut = done_a * (1.0 - terminated_a)  # episode ended without terminating: bootstrap V(s')
     bias = reward_a + discount * cut * next_a
     carry = discount * (1.0 - cut)
-    out = np.empty_like(reward_a)
-    following = next_a[-1]
-    for t in range(reward_a.shape[0] - 1, -1, -1):
+    out = np.zeros_like(reward_a)
+    # Past the last step that does not terminate, every return is its reward alone.
+    live = np.flatnonzero(terminated_a.reshape(terminated_a.shape[0], -1).min(axis=1) < 1)
+    last = int(live[-1]) + 1 if len(live) else 0
+    out[last:] = reward_a[last:]
+    following = out[last] if last < len(out) else next_a[-1]
+    for t in range(last - 1, -1, -1):
         following = out[t] = bias[t] + carry[t] * following
     return torch.from_numpy(np.moveaxis(out, 0, time_dim)).to(reward.dtype)

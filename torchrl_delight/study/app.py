@@ -26,25 +26,63 @@ def make_tensorboard(cfg: DictConfig, run_dir: Path):
 
 def run(cfg: DictConfig, run_dir: Path) -> dict:
     """Train one agent in ``run_dir``; returns its summary."""
-    validate(cfg)
-    action = check_run_dir(run_dir, cfg.resume)
-    if action == "skip":
-        print(f"already finished: {run_dir}", flush=True)
-        return read_summary(run_dir)
-    with open_dict(cfg):
-        cfg.resume = action == "resume"
-    if cfg.method.family == "pg":
-        from torchrl_delight.study.trainers.pg import train_pg as train
-    else:
-        from torchrl_delight.study.trainers.dqn import train_dqn as train
-    summary = train(cfg, run_dir, tensorboard=make_tensorboard(cfg, run_dir))
+    return run_population([cfg], [run_dir])[0]
+
+
+def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
+    """Train the runs of ``cfgs`` side by side in one process, each in its own directory.
+
+    The runs must share a process (the population sweeper groups only such runs):
+    policy-gradient members are trained as one population, DQN members one after
+    another. Each is checked first: a finished run is skipped (``resume=auto``), a
+    refused one is reported after the others have trained. Returns the summaries
+    of the runs that were not refused, in order.
+    """
+    actions, refused = {}, []
+    for i, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs)):
+        try:
+            validate(cfg)
+            actions[i] = check_run_dir(run_dir, cfg.resume)
+        except ConfigError as error:
+            refused.append(str(error))
+    summaries = {}
+    for i, action in actions.items():
+        if action == "skip":
+            print(f"already finished: {run_dirs[i]}", flush=True)
+            summaries[i] = read_summary(run_dirs[i])
+    todo = [i for i, action in actions.items() if action != "skip"]
+    for i in todo:
+        with open_dict(cfgs[i]):
+            cfgs[i].resume = actions[i] == "resume"
+    if todo:
+        members = [cfgs[i] for i in todo]
+        dirs = [run_dirs[i] for i in todo]
+        boards = [make_tensorboard(cfg, run_dir) for cfg, run_dir in zip(members, dirs)]
+        for i, summary in zip(todo, _train(members, dirs, boards)):
+            summaries[i] = summary
+            _report(summary, run_dirs[i])
+    if refused:
+        raise ConfigError("; ".join(refused))
+    return [summaries[i] for i in sorted(summaries)]
+
+
+def _train(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards: list) -> list[dict]:
+    if cfgs[0].method.family == "pg":
+        from torchrl_delight.study.trainers.pg import train_pg
+
+        return train_pg(cfgs, run_dirs, tensorboards)
+    from torchrl_delight.study.trainers.dqn import train_dqn
+
+    return [train_dqn(cfg, run_dir, tensorboard=board) for cfg, run_dir, board in zip(cfgs, run_dirs, tensorboards)]
+
+
+def _report(summary: dict, run_dir: Path) -> None:
     print(
         f"{summary['env']}/{summary['method']} eta={summary['eta']} seed={summary['seed']}: "
         f"mean50_return={summary['final_mean50_return']:.2f} mean50_length={summary['final_mean50_length']:.1f} "
         f"in {summary['wall_seconds']:.1f}s; results in {run_dir}",
         flush=True,
     )
-    return summary
 
 
 def fail(message: str) -> None:
@@ -52,4 +90,4 @@ def fail(message: str) -> None:
     raise SystemExit(2)
 
 
-__all__ = ["OBJECTIVE", "ConfigError", "fail", "run"]
+__all__ = ["OBJECTIVE", "ConfigError", "fail", "run", "run_population"]

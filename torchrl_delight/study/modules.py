@@ -1,6 +1,13 @@
-"""The study's networks (Linear-ReLU-Linear) wrapped as TorchRL modules."""
+"""The study's networks (Linear-ReLU-Linear) wrapped as TorchRL modules.
+
+The policy-gradient networks are :class:`StackedMLP`: one network per member of a
+population, as stacked weights, so one call evaluates every member (a solo run is a
+population of one).
+"""
 
 from __future__ import annotations
+
+import math
 
 import torch
 from tensordict.nn import TensorDictModule
@@ -9,13 +16,63 @@ from torchrl.data import Categorical as CategoricalSpec
 from torchrl.modules import ProbabilisticActor, QValueActor, ValueOperator
 
 
+# A member's critic is initialised from its seed plus this, so actor and critic differ.
+CRITIC_SEED_OFFSET = 7_919
+
+
 def mlp(n_in: int, hidden: int, n_out: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, n_out))
 
 
-def make_actor(n_obs: int, n_actions: int, hidden: int) -> ProbabilisticActor:
-    """A softmax policy over ``n_actions``; actions are integer indices (``"action"``)."""
-    logits = TensorDictModule(mlp(n_obs, hidden, n_actions), in_keys=["observation"], out_keys=["logits"])
+class StackedMLP(nn.Module):
+    """``len(seeds)`` independent Linear-ReLU-Linear networks, evaluated together.
+
+    Weights are ``[K, n_in, n_out]`` tensors and a forward is two ``torch.baddbmm``
+    calls, so member ``k``'s output is the same (bitwise, on the CPU) whether it is
+    computed among K members or alone. Member ``k`` is initialised from its own seed,
+    as ``nn.Linear`` initialises (uniform in ``+-1/sqrt(fan_in)``), so its start does
+    not depend on its neighbours.
+
+    Inputs are ``[K, N, n_in]`` (``N`` samples per member); ``[K, n_in]`` (one each)
+    and, for a single member, ``[n_in]`` are accepted too and give outputs shaped alike.
+    """
+
+    def __init__(self, n_in: int, hidden: int, n_out: int, seeds: list[int]):
+        super().__init__()
+        shapes = [(n_in, hidden), (hidden, n_out)]
+        generators = [torch.Generator().manual_seed(int(seed)) for seed in seeds]
+        layers = [[], []]
+        for generator in generators:  # each member's two layers from its own stream, in order
+            for layer, (fan_in, fan_out) in zip(layers, shapes):
+                layer.append(self._layer(fan_in, fan_out, generator))
+        self.weight1 = nn.Parameter(torch.stack([w for w, _ in layers[0]]))
+        self.bias1 = nn.Parameter(torch.stack([b for _, b in layers[0]]))
+        self.weight2 = nn.Parameter(torch.stack([w for w, _ in layers[1]]))
+        self.bias2 = nn.Parameter(torch.stack([b for _, b in layers[1]]))
+
+    @staticmethod
+    def _layer(fan_in: int, fan_out: int, generator: torch.Generator):
+        bound = 1 / math.sqrt(fan_in)
+        weight = torch.empty(fan_in, fan_out).uniform_(-bound, bound, generator=generator)
+        bias = torch.empty(1, fan_out).uniform_(-bound, bound, generator=generator)
+        return weight, bias
+
+    @property
+    def members(self) -> int:
+        return self.weight1.shape[0]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        shape = x.shape
+        if x.ndim < 3:
+            x = x.reshape(self.members, 1, shape[-1])
+        hidden = torch.baddbmm(self.bias1, x, self.weight1).relu_()
+        out = torch.baddbmm(self.bias2, hidden, self.weight2)
+        return out.reshape(*shape[:-1], out.shape[-1]) if len(shape) < 3 else out
+
+
+def make_actor(n_obs: int, n_actions: int, hidden: int, seeds: list[int]) -> ProbabilisticActor:
+    """A softmax policy over ``n_actions`` for each seed's member; actions are integer indices (``"action"``)."""
+    logits = TensorDictModule(StackedMLP(n_obs, hidden, n_actions, seeds), in_keys=["observation"], out_keys=["logits"])
     return ProbabilisticActor(
         logits,
         in_keys=["logits"],
@@ -26,16 +83,17 @@ def make_actor(n_obs: int, n_actions: int, hidden: int) -> ProbabilisticActor:
     )
 
 
-def make_critic(n_obs: int, hidden: int) -> ValueOperator:
-    return ValueOperator(mlp(n_obs, hidden, 1), in_keys=["observation"])
+def make_critic(n_obs: int, hidden: int, seeds: list[int]) -> ValueOperator:
+    """A state-value network for each seed's member (seeded apart from the actor's)."""
+    return ValueOperator(StackedMLP(n_obs, hidden, 1, [seed + CRITIC_SEED_OFFSET for seed in seeds]), in_keys=["observation"])
 
 
 def make_q_network(n_obs: int, n_actions: int, hidden: int) -> QValueActor:
     return QValueActor(mlp(n_obs, hidden, n_actions), in_keys=["observation"], spec=CategoricalSpec(n_actions))
 
 
-def logits_module(actor: ProbabilisticActor) -> nn.Module:
-    """The plain ``nn.Module`` mapping observations to logits inside :func:`make_actor`'s actor."""
+def logits_module(actor: ProbabilisticActor) -> StackedMLP:
+    """The networks mapping observations to logits inside :func:`make_actor`'s actor."""
     return actor.module[0].module
 
 

@@ -15,13 +15,13 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer
 
 
-def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int) -> TensorDict:
+def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[int, ...]) -> TensorDict:
     """A TensorDict from ``{("next", "reward"): tensor, ...}`` whose tensors all lead with ``batch_size``.
 
     Built without TensorDict's per-entry checks (half the cost of a checked build on
     the per-update path); the layout is fixed and known to be consistent.
     """
-    shape = torch.Size([batch_size])
+    shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
     nested: dict = {}
     for key, tensor in flat.items():
         node = nested

@@ -16,7 +16,7 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
-from torchrl_delight.study.collectors.common import seeded_torchrl_env
+from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
 from torchrl_delight.study.envs import env_rng_state, make_gym_env, set_env_rng_state, shaped_reward
 from torchrl_delight.study.replay import nested_tensordict
 
@@ -25,12 +25,21 @@ ENV_SEED_STRIDE = 10_000
 
 
 class FastEpisodeCollector:
-    """Runs ``n_envs`` Gymnasium environments to the end of one episode each.
+    """Runs each member's ``n_envs`` Gymnasium environments to the end of one episode each.
 
-    Returns the episodes concatenated along time (TorchRL's ``traj_format="cat"``
-    layout): ``observation``, ``action``, ``done``/``terminated``/``truncated`` and
-    ``("next", ...)`` with ``observation``, ``reward`` (shaped), ``true_reward``,
-    ``done``, ``terminated``, ``truncated``, plus ``("collector", "traj_ids")``.
+    A population's members (one per seed) are stepped side by side: one policy call
+    per step for all of them (``logits`` maps ``[K, n_envs, obs]`` to
+    ``[K, n_envs, actions]``, as :class:`~torchrl_delight.study.modules.StackedMLP`
+    does), one Gymnasium environment step per live episode. Each member draws its
+    actions from its own random stream (seeded by its seed) and its environments from
+    their own seeds, so a member's episodes do not depend on its neighbours.
+
+    :meth:`collect` returns a ``[K, T]`` batch in TorchRL's layout, each member's
+    episodes concatenated along time (``traj_format="cat"``) and padded to the
+    longest member's: ``observation``, ``action``, ``done``/``terminated``/``truncated``
+    and ``("next", ...)`` with ``observation``, ``reward`` (shaped), ``true_reward``,
+    ``done``, ``terminated``, ``truncated``, plus ``("collector", "traj_ids")`` and
+    ``("collector", "mask")`` (false on padding, which TorchRL's losses skip).
     Actions are sampled from ``softmax(logits)``, or its argmax if ``deterministic``.
     """
 
@@ -38,122 +47,178 @@ class FastEpisodeCollector:
         self,
         env_id: str,
         logits: nn.Module,
+        seeds: list[int],
         n_envs: int = 1,
         reward_shaping: str = "none",
-        seed: int = 0,
         deterministic: bool = False,
     ):
         self.deterministic = deterministic
-        self.envs = [make_gym_env(env_id) for _ in range(n_envs)]
+        self.n_envs = n_envs
+        self.envs = [[make_gym_env(env_id) for _ in range(n_envs)] for _ in seeds]
         self.logits = logits
         self.reward_shaping = reward_shaping
-        self._reset_seeds = [seed + ENV_SEED_STRIDE * i for i in range(n_envs)]
-        self._episodes_started = 0
-        max_steps = self.envs[0].spec.max_episode_steps or 100_000
-        obs_size = int(np.prod(self.envs[0].observation_space.shape))
-        self._obs = np.zeros((n_envs, max_steps + 1, obs_size), dtype=np.float32)
-        self._action = np.zeros((n_envs, max_steps), dtype=np.int64)
-        self._reward = np.zeros((n_envs, max_steps), dtype=np.float32)
-        self._true_reward = np.zeros((n_envs, max_steps), dtype=np.float32)
-        self._terminated = np.zeros((n_envs, max_steps), dtype=np.bool_)
-        self._truncated = np.zeros((n_envs, max_steps), dtype=np.bool_)
+        self._reset_seeds = [[seed + ENV_SEED_STRIDE * i for i in range(n_envs)] for seed in seeds]
+        self._action_rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._episodes_started = [0] * len(seeds)
+        max_steps = self.envs[0][0].spec.max_episode_steps or 100_000
+        obs_size = int(np.prod(self.envs[0][0].observation_space.shape))
+        shape = (len(seeds), n_envs, max_steps)
+        self._obs = np.zeros((*shape[:2], max_steps + 1, obs_size), dtype=np.float32)
+        self._action = np.zeros(shape, dtype=np.int64)
+        self._reward = np.zeros(shape, dtype=np.float32)
+        self._true_reward = np.zeros(shape, dtype=np.float32)
+        self._terminated = np.zeros(shape, dtype=np.bool_)
+        self._truncated = np.zeros(shape, dtype=np.bool_)
 
-    def collect(self, n_episodes: int | None = None) -> TensorDictBase:
-        """One episode from each of the first ``n_episodes`` environments (all of them by default)."""
-        n = _episode_count(n_episodes, len(self.envs))
-        first = self._episodes_started == 0
-        for i, env in enumerate(self.envs[:n]):
-            self._obs[i, 0] = env.reset(seed=self._reset_seeds[i] if first else None)[0]
-        if first:  # the environments this batch leaves idle are seeded too, for the batches after it
-            for env, seed in zip(self.envs[n:], self._reset_seeds[n:]):
-                env.reset(seed=seed)
-        lengths = np.zeros(n, dtype=np.int64)
-        alive = list(range(n))
-        deterministic = self.deterministic
+    @property
+    def members(self) -> int:
+        return len(self.envs)
+
+    def collect(self, counts: list[int]) -> tuple[TensorDictBase, list[list[EpisodeStats]]]:
+        """``counts[k]`` episodes of member ``k`` (0: it sits this batch out), and each member's episode stats."""
+        counts = [_episode_count(n, self.n_envs, allow_none=True) for n in counts]
+        if len(counts) != self.members:
+            raise ValueError(f"counts must give one number per member ({self.members}), got {len(counts)}")
+        for k, n in enumerate(counts):
+            first = self._episodes_started[k] == 0 and n > 0
+            for i, env in enumerate(self.envs[k][:n]):
+                self._obs[k, i, 0] = env.reset(seed=self._reset_seeds[k][i] if first else None)[0]
+            if first:  # the environments this batch leaves idle are seeded too, for the batches after it
+                for env, seed in zip(self.envs[k][n:], self._reset_seeds[k][n:]):
+                    env.reset(seed=seed)
+        lengths = np.zeros((self.members, self.n_envs), dtype=np.int64)
+        alive = [(k, i) for k, n in enumerate(counts) for i in range(n)]
+        members, slots = np.arange(self.members)[:, None], np.arange(self.n_envs)[None, :]
         shaping = self.reward_shaping
         while alive:
-            current = torch.from_numpy(self._obs[alive, lengths[alive]])
-            with torch.no_grad():
-                logits = self.logits(current)
-                if deterministic:
-                    actions = logits.argmax(-1)
-                else:
-                    actions = torch.multinomial(logits.softmax(-1), 1).squeeze(-1)
+            current = torch.from_numpy(self._obs[members, slots, lengths])
+            actions = self._actions(current, alive)
             still_alive = []
-            for i, action in zip(alive, actions.tolist()):
-                t = lengths[i]
-                obs, reward, terminated, truncated, _ = self.envs[i].step(action)
-                self._obs[i, t + 1] = obs
-                self._action[i, t] = action
-                self._true_reward[i, t] = reward
-                self._reward[i, t] = reward if shaping == "none" else shaped_reward(shaping, reward, obs, terminated)
-                self._terminated[i, t] = terminated
-                self._truncated[i, t] = truncated
-                lengths[i] = t + 1
+            for k, i in alive:
+                t = lengths[k, i]
+                obs, reward, terminated, truncated, _ = self.envs[k][i].step(actions[k][i])
+                self._obs[k, i, t + 1] = obs
+                self._action[k, i, t] = actions[k][i]
+                self._true_reward[k, i, t] = reward
+                self._reward[k, i, t] = reward if shaping == "none" else shaped_reward(shaping, reward, obs, terminated)
+                self._terminated[k, i, t] = terminated
+                self._truncated[k, i, t] = truncated
+                lengths[k, i] = t + 1
                 if not (terminated or truncated):
-                    still_alive.append(i)
+                    still_alive.append((k, i))
             alive = still_alive
-        batch = self._as_tensordict(lengths)
-        self._episodes_started += n
-        return batch
+        batch = self._as_tensordict(counts, lengths)
+        stats = [
+            [EpisodeStats(float(self._true_reward[k, i, :n].sum()), float(self._reward[k, i, :n].sum()), int(n))
+             for i, n in enumerate(lengths[k, : counts[k]])]
+            for k in range(self.members)
+        ]
+        for k, n in enumerate(counts):
+            self._episodes_started[k] += n
+        return batch, stats
 
-    def _as_tensordict(self, lengths: np.ndarray) -> TensorDictBase:
-        spans = [(i, int(t)) for i, t in enumerate(lengths)]
-        cat = lambda array, shift=0: torch.from_numpy(  # noqa: E731
-            np.concatenate([array[i, shift : shift + t] for i, t in spans])
-        )
-        terminated, truncated = cat(self._terminated).unsqueeze(-1), cat(self._truncated).unsqueeze(-1)
-        total = int(lengths.sum())
-        not_done = torch.zeros(total, 1, dtype=torch.bool)
-        traj_ids = torch.from_numpy(
-            np.concatenate([np.full(t, self._episodes_started + i) for i, t in spans])
-        )
+    def _actions(self, observation: torch.Tensor, alive: list[tuple[int, int]]) -> list[list[int]]:
+        """Every live episode's action, from one policy call; member k's draws come from its own stream."""
+        with torch.no_grad():
+            logits = self.logits(observation)
+            if self.deterministic:
+                return logits.argmax(-1).tolist()
+            cumulative = logits.softmax(-1).cumsum(-1)
+        uniform = np.zeros(cumulative.shape[:2], dtype=np.float32)
+        by_member: dict[int, list[int]] = {}
+        for k, i in alive:
+            by_member.setdefault(k, []).append(i)
+        for k, slots in by_member.items():
+            uniform[k, slots] = self._action_rngs[k].random(len(slots))
+        # Inverse-CDF sampling: the first action whose cumulative probability exceeds u.
+        index = (cumulative < torch.from_numpy(uniform).unsqueeze(-1)).sum(-1)
+        return index.clamp_max(cumulative.shape[-1] - 1).tolist()
+
+    def _as_tensordict(self, counts: list[int], lengths: np.ndarray) -> TensorDictBase:
+        horizon = max(max(int(lengths[k, :n].sum()) for k, n in enumerate(counts)), 1)
+        K = self.members
+        obs_size = self._obs.shape[-1]
+        observation = np.zeros((K, horizon, obs_size), dtype=np.float32)
+        next_observation = np.zeros_like(observation)
+        action = np.zeros((K, horizon), dtype=np.int64)
+        reward = np.zeros((K, horizon, 1), dtype=np.float32)
+        true_reward = np.zeros_like(reward)
+        terminated = np.ones((K, horizon, 1), dtype=np.bool_)  # padding: a terminal step, masked out
+        truncated = np.zeros((K, horizon, 1), dtype=np.bool_)
+        mask = np.zeros((K, horizon), dtype=np.bool_)
+        traj_ids = np.full((K, horizon), -1, dtype=np.int64)
+        for k, n in enumerate(counts):
+            start = 0
+            for i in range(n):
+                length = int(lengths[k, i])
+                span = slice(start, start + length)
+                observation[k, span] = self._obs[k, i, :length]
+                next_observation[k, span] = self._obs[k, i, 1 : length + 1]
+                action[k, span] = self._action[k, i, :length]
+                reward[k, span, 0] = self._reward[k, i, :length]
+                true_reward[k, span, 0] = self._true_reward[k, i, :length]
+                terminated[k, span, 0] = self._terminated[k, i, :length]
+                truncated[k, span, 0] = self._truncated[k, i, :length]
+                mask[k, span] = True
+                traj_ids[k, span] = self._episodes_started[k] + i
+                start += length
+        terminated_t, truncated_t = torch.from_numpy(terminated), torch.from_numpy(truncated)
+        not_done = torch.zeros(K, horizon, 1, dtype=torch.bool)
         return nested_tensordict(
             {
-                ("observation",): cat(self._obs),
-                ("action",): cat(self._action),
+                ("observation",): torch.from_numpy(observation),
+                ("action",): torch.from_numpy(action),
                 ("done",): not_done,
                 ("terminated",): not_done.clone(),
                 ("truncated",): not_done.clone(),
-                ("next", "observation"): cat(self._obs, shift=1),
-                ("next", "reward"): cat(self._reward).unsqueeze(-1),
-                ("next", "true_reward"): cat(self._true_reward).unsqueeze(-1),
-                ("next", "done"): terminated | truncated,
-                ("next", "terminated"): terminated,
-                ("next", "truncated"): truncated,
-                ("collector", "traj_ids"): traj_ids,
+                ("next", "observation"): torch.from_numpy(next_observation),
+                ("next", "reward"): torch.from_numpy(reward),
+                ("next", "true_reward"): torch.from_numpy(true_reward),
+                ("next", "done"): terminated_t | truncated_t,
+                ("next", "terminated"): terminated_t,
+                ("next", "truncated"): truncated_t,
+                ("collector", "traj_ids"): torch.from_numpy(traj_ids),
+                ("collector", "mask"): torch.from_numpy(mask),
             },
-            total,
+            (K, horizon),
         )
 
-    def state_dict(self) -> dict:
-        return {"episodes_started": self._episodes_started, "env_rng": [env_rng_state(e) for e in self.envs]}
+    def member_state(self, k: int) -> dict:
+        return {
+            "episodes_started": self._episodes_started[k],
+            "env_rng": [env_rng_state(e) for e in self.envs[k]],
+            "action_rng": self._action_rngs[k].bit_generator.state,
+        }
 
-    def load_state_dict(self, state: dict) -> None:
-        self._episodes_started = state["episodes_started"]
-        for env, rng in zip(self.envs, state["env_rng"]):
+    def load_member_state(self, k: int, state: dict) -> None:
+        self._episodes_started[k] = state["episodes_started"]
+        for env, rng in zip(self.envs[k], state["env_rng"]):
             env.reset(seed=0)  # creates the RNG, then it is overwritten
             set_env_rng_state(env, rng)
+        self._action_rngs[k].bit_generator.state = state["action_rng"]
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        for envs in self.envs:
+            for env in envs:
+                env.close()
 
 
-def _episode_count(n_episodes: int | None, most: int) -> int:
+def _episode_count(n_episodes: int | None, most: int, allow_none: bool = False) -> int:
     if n_episodes is None:
         return most
-    if not 1 <= n_episodes <= most:
-        raise ValueError(f"n_episodes must be between 1 and {most} (the collector's n_envs), got {n_episodes}")
+    least = 0 if allow_none else 1
+    if not least <= n_episodes <= most:
+        raise ValueError(f"n_episodes must be between {least} and {most} (the collector's n_envs), got {n_episodes}")
     return n_episodes
 
 
 class TorchRLEpisodeCollector:
-    """TorchRL's ``Collector`` (``trajs_per_batch``, ``traj_format="cat"``) over ``GymEnv``.
+    """TorchRL's ``Collector`` (``trajs_per_batch``, ``traj_format="cat"``) over ``GymEnv``, for one member.
 
-    Same keys and meaning as :class:`FastEpisodeCollector`'s batches, plus the
-    policy's own outputs (``logits``, ``action_log_prob``). ``n_envs`` episodes are
-    collected one after another from one environment.
+    Same keys and meaning as :class:`FastEpisodeCollector`'s batches (a population
+    of one: ``[1, T]``), plus the policy's own outputs (``logits``,
+    ``action_log_prob``). ``n_envs`` episodes are collected one after another from one
+    environment; actions are drawn from torch's global random stream.
     """
 
     def __init__(
@@ -178,19 +243,23 @@ class TorchRLEpisodeCollector:
         self._batches = iter(self._collector)
         self.n_envs = n_envs
 
-    def collect(self, n_episodes: int | None = None) -> TensorDictBase:
-        """The next ``n_envs`` episodes, or the first ``n_episodes`` of them (the rest are dropped)."""
-        n = _episode_count(n_episodes, self.n_envs)
-        batch = next(self._batches)
-        if n == self.n_envs:
-            return batch
-        _, lengths = torch.unique_consecutive(batch.get(("collector", "traj_ids")), return_counts=True)
-        return batch[: int(lengths[:n].sum())]
+    members = 1
 
-    def state_dict(self) -> dict:
+    def collect(self, counts: list[int]) -> tuple[TensorDictBase, list[list[EpisodeStats]]]:
+        """The next ``n_envs`` episodes, or the first ``counts[0]`` of them (the rest are dropped)."""
+        (n,) = counts
+        n = _episode_count(n, self.n_envs)
+        batch = next(self._batches)
+        if n < self.n_envs:
+            _, lengths = torch.unique_consecutive(batch.get(("collector", "traj_ids")), return_counts=True)
+            batch = batch[: int(lengths[:n].sum())]
+        batch.set(("collector", "mask"), torch.ones(batch.shape, dtype=torch.bool))
+        return batch.unsqueeze(0), [episode_stats(batch)]
+
+    def member_state(self, k: int) -> dict:
         return {}
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_member_state(self, k: int, state: dict) -> None:
         """TorchRL's collector keeps its own environment state; a resumed run restarts it."""
 
     def close(self) -> None:

@@ -2,26 +2,32 @@
 
 from __future__ import annotations
 
+import torch
 from omegaconf import DictConfig
 from torchrl.objectives import ValueEstimators
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 
 
-def make_pg_loss(cfg: DictConfig, actor, critic) -> DelightReinforceLoss:
-    method = cfg.method
+def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
+    """One loss for a population's members (a batch's first dimension): each its own eta and threshold.
+
+    Members share everything else (the sweeper groups only runs that do).
+    """
+    method = cfgs[0].method
     loss = DelightReinforceLoss(
         actor,
         critic,
-        eta=cfg.eta,
+        eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
         gate=method.gate,
-        threshold=method.threshold,
+        threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
         surprisal_clip=method.surprisal_clip,
         normalize_advantage=method.normalize_advantage,
         loss_critic_type=method.loss_critic_type,
+        group_dims=1,
     )
     # TD(1) on whole episodes: Monte-Carlo returns minus the value baseline (the study's setting).
-    loss.make_value_estimator(ValueEstimators.TD1, gamma=cfg.env.gamma)
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=cfgs[0].env.gamma)
     return loss
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import torch
 from torch.optim import Adam, Optimizer
+from torch.optim import adam as _adam_module
 from torch.optim import optimizer as _optimizer_module
 
 
@@ -158,3 +159,73 @@ def clear_grads(optimizer: torch.optim.Optimizer) -> None:
     for group in optimizer.param_groups:
         for param in group["params"]:
             param.grad = None
+
+
+class MemberAdam:
+    """Adam for a population's stacked parameters: each member (index of dim 0) is its own Adam.
+
+    Every parameter is a ``[K, ...]`` tensor holding K members' copies. Each member
+    has its own moments and step count, and :meth:`step` updates only the members
+    it is told are active, so a member that sits a batch out (finished, or resumed
+    from an earlier checkpoint than its neighbours) is left exactly as it was. A
+    member's step is Adam's on its own slices (``torch.optim.adam.adam``, fused when
+    ``fused``), the same arithmetic as a solo run's optimizer.
+
+    Args:
+        groups: ``(parameters, learning rate)`` pairs, as for :func:`make_adam`.
+        members: K, the size of every parameter's first dimension.
+        fused: use torch's fused kernel (else its single-tensor loop).
+    """
+
+    def __init__(self, groups, members: int, fused: bool = True, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.groups = [(list(params), float(lr)) for params, lr in groups]
+        self.members, self.fused, self.betas, self.eps = members, fused, betas, eps
+        self.exp_avg = {}
+        self.exp_avg_sq = {}
+        self.steps = {}
+        for params, _ in self.groups:
+            for param in params:
+                if param.shape[0] != members:
+                    raise ValueError(f"every parameter must lead with the {members} members, got shape {tuple(param.shape)}")
+                self.exp_avg[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
+                self.exp_avg_sq[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
+                self.steps[param] = [torch.zeros((), dtype=torch.float32) for _ in range(members)]
+
+    @property
+    def param_groups(self) -> list[dict]:
+        """The groups in ``torch.optim``'s shape (so :func:`clear_grads` serves both)."""
+        return [{"params": params, "lr": lr} for params, lr in self.groups]
+
+    @torch.no_grad()
+    def step(self, active: list[bool] | None = None) -> None:
+        members = [k for k in range(self.members) if active is None or active[k]]
+        if not members:
+            return
+        for params, lr in self.groups:
+            lists = [[], [], [], [], []]
+            for param in params:
+                for k in members:
+                    for out, tensor in zip(lists, (param, param.grad, self.exp_avg[param], self.exp_avg_sq[param])):
+                        out.append(tensor[k])
+                    lists[4].append(self.steps[param][k])
+            _adam_module.adam(
+                lists[0], lists[1], lists[2], lists[3], [], lists[4],
+                foreach=False, fused=self.fused or None, amsgrad=False, beta1=self.betas[0], beta2=self.betas[1],
+                lr=lr, weight_decay=0.0, eps=self.eps, maximize=False,
+            )
+
+    def member_state(self, k: int) -> dict:
+        """Member k's moments and step counts, as tensors (checkpointed with its run)."""
+        params = [p for group, _ in self.groups for p in group]
+        return {
+            "exp_avg": [self.exp_avg[p][k].clone() for p in params],
+            "exp_avg_sq": [self.exp_avg_sq[p][k].clone() for p in params],
+            "step": [self.steps[p][k].clone() for p in params],
+        }
+
+    def load_member_state(self, k: int, state: dict) -> None:
+        params = [p for group, _ in self.groups for p in group]
+        for p, exp_avg, exp_avg_sq, step in zip(params, state["exp_avg"], state["exp_avg_sq"], state["step"]):
+            self.exp_avg[p][k].copy_(exp_avg)
+            self.exp_avg_sq[p][k].copy_(exp_avg_sq)
+            self.steps[p][k].copy_(step)

@@ -1,4 +1,5 @@
-"""Actor-critic REINFORCE with or without the delight gate (the study's DPG and its vanilla twin)."""
+"""Actor-critic REINFORCE with or without the delight gate (the study's DPG and its vanilla twin),
+for a population of runs trained side by side; a solo run is a population of one."""
 
 from __future__ import annotations
 
@@ -6,56 +7,70 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from torchrl_delight.study.collectors import FastEpisodeCollector, TorchRLEpisodeCollector, episode_stats
+from torchrl_delight.study.collectors import FastEpisodeCollector, TorchRLEpisodeCollector
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import logits_module, make_actor, make_critic
 from torchrl_delight.study.trainers.losses import make_pg_loss
-from torchrl_delight.study.trainers.optim import clear_grads, make_adam
+from torchrl_delight.study.trainers.members import MemberState
+from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads
 from torchrl_delight.study.trainers.runbook import RunBook, columns_for
 from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
 
 LOSS_COLUMNS = ["loss_actor", "loss_value"]
 
 
-def make_collector(cfg: DictConfig, actor, n_episodes: int):
-    kwargs = dict(n_envs=n_episodes, reward_shaping=cfg.env.reward_shaping, seed=cfg.seed)
-    if cfg.collector == "torchrl":
-        return TorchRLEpisodeCollector(cfg.env.id, actor, **kwargs)
-    return FastEpisodeCollector(cfg.env.id, logits_module(actor), **kwargs)
+def make_collector(cfgs: list[DictConfig], actor):
+    first = cfgs[0]
+    if first.collector == "torchrl":
+        (cfg,) = cfgs  # solo runs only (checked with the config)
+        return TorchRLEpisodeCollector(cfg.env.id, actor, cfg.episodes_per_batch, cfg.env.reward_shaping, cfg.seed)
+    seeds = [cfg.seed for cfg in cfgs]
+    return FastEpisodeCollector(first.env.id, logits_module(actor), seeds, first.episodes_per_batch, first.env.reward_shaping)
 
 
-def update(loss, optimizer, batch) -> dict:
+def update(loss, optimizer, batch, active: list[bool]) -> list[dict]:
+    """One gradient step for every active member on its own episodes; returns each member's losses and diagnostics."""
     out = loss(batch)
     clear_grads(optimizer)
-    (out["loss_actor"] + out["loss_value"]).backward()
-    optimizer.step()
-    return {key: float(value.detach()) for key, value in out.items()}
+    (out["loss_actor"].sum() + out["loss_value"].sum()).backward()
+    optimizer.step(active)
+    columns = {key: value.detach().tolist() for key, value in out.items()}
+    return [{key: values[k] for key, values in columns.items()} for k in range(len(active))]
 
 
-def train_pg(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
-    seed_everything(cfg.seed, cfg.threads)
-    task = describe(cfg.env.id)
-    actor = make_actor(task["observation_size"], task["n_actions"], cfg.env.hidden)
-    critic = make_critic(task["observation_size"], cfg.env.hidden)
-    loss = make_pg_loss(cfg, actor, critic)
-    optimizer = make_adam(
-        [(actor.parameters(), cfg.env.lr_policy), (critic.parameters(), cfg.env.lr_value)], fused=cfg.optim.fused
+def train_pg(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -> list[dict]:
+    first = cfgs[0]
+    seed_everything(first.seed, first.threads)
+    task = describe(first.env.id)
+    seeds = [cfg.seed for cfg in cfgs]
+    actor = make_actor(task["observation_size"], task["n_actions"], first.env.hidden, seeds)
+    critic = make_critic(task["observation_size"], first.env.hidden, seeds)
+    loss = make_pg_loss(cfgs, actor, critic)
+    optimizer = MemberAdam(
+        [(actor.parameters(), first.env.lr_policy), (critic.parameters(), first.env.lr_value)], len(cfgs), fused=first.optim.fused
     )
-    collector = make_collector(cfg, actor, cfg.episodes_per_batch)
-    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), {"loss": loss, "optimizer": optimizer, "collector": collector})
-    book.open(tensorboard)  # restores the parts from the checkpoint when resuming
+    collector = make_collector(cfgs, actor)
+    params = [*actor.parameters(), *critic.parameters()]
+    books = [
+        RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), {"member": MemberState(k, params, optimizer, collector)})
+        for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
+    ]
+    for k, book in enumerate(books):  # restores each member from its checkpoint when resuming
+        book.open(tensorboards[k] if tensorboards else None, progress=k == 0)
 
     with fewer_gc_pauses():
-        while not book.done:
+        while not all(book.done for book in books):
             # The last batch may be smaller, so that every episode trained on is logged.
-            batch = collector.collect(min(cfg.episodes_per_batch, book.total_episodes - book.episode))
-            diagnostics = update(loss, optimizer, batch)
-            previous = book.episode
-            for stats in episode_stats(batch):
-                book.log_episode(stats, diagnostics)
-            book.save_if_due(previous)
+            counts = [min(cfg.episodes_per_batch, book.total_episodes - book.episode) for cfg, book in zip(cfgs, books)]
+            batch, stats = collector.collect(counts)
+            diagnostics = update(loss, optimizer, batch, [n > 0 for n in counts])
+            for book, member_stats, member_diagnostics in zip(books, stats, diagnostics):
+                previous = book.episode
+                for episode in member_stats:
+                    book.log_episode(episode, member_diagnostics)
+                book.save_if_due(previous)
     collector.close()
-    return book.finish()
+    return [book.finish() for book in books]
 
 
 __all__ = ["train_pg"]

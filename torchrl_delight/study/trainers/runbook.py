@@ -29,7 +29,7 @@ class RunBook:
     wall_seconds: float = 0.0
     _started: float = field(default_factory=time.perf_counter)
 
-    def open(self, tensorboard=None) -> None:
+    def open(self, tensorboard=None, progress: bool = True) -> None:
         """Start the metrics (and, with ``cfg.resume``, restore the checkpoint first)."""
         restored = load_checkpoint(self.run_dir) if self.cfg.resume else None
         if restored is not None:
@@ -42,7 +42,7 @@ class RunBook:
             self.run_dir, self.columns, resume_from_episode=self.episode if restored else None, tensorboard=tensorboard
         )
         self.progress = Progress(
-            self.total_episodes, initial=self.episode, enabled=self.cfg.progress,
+            self.total_episodes, initial=self.episode, enabled=self.cfg.progress and progress,
             label=f"{self.cfg.env.name}/{self.cfg.method.name}",
         )
         self._started = time.perf_counter()
