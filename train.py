@@ -6,6 +6,9 @@ Every config the command line names is checked before Hydra writes anything.
 Each run returns its objective, the final mean50 *return* (higher is better on
 every task, also where the study reports episode lengths), so an objective-based
 sweeper maximises it: ``hydra/sweeper=optuna hydra.sweeper.direction=maximize``.
+
+Population sweeps: ``python train.py -m <sweep> population.size=16`` trains the
+sweep's runs in groups of up to 16 per process (``torchrl_delight.study.population``).
 """
 
 import sys
@@ -16,17 +19,17 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from torchrl_delight.study.app import OBJECTIVE, ConfigError, fail, run
+from torchrl_delight.study.app import ConfigError, fail, run_job
 from torchrl_delight.study.cli import check_command_line
 
 CONFIG_DIR = Path(__file__).resolve().parent / "conf"
 
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
-def main(cfg: DictConfig) -> float:
+def main(cfg: DictConfig) -> float | None:
     hydra_cfg = HydraConfig.get()
     try:
-        return run(cfg, Path(hydra_cfg.runtime.output_dir))[OBJECTIVE]
+        return run_job(cfg, Path(hydra_cfg.runtime.output_dir))
     except ConfigError as error:
         if hydra_cfg.mode == RunMode.MULTIRUN:
             raise  # Hydra records the failed job and runs the others

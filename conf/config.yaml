@@ -2,6 +2,7 @@
 defaults:
   - env: cartpole
   - method: dpg
+  - override hydra/sweeper: population   # Hydra's basic sweeper, with population.size
   - _self_
 
 seed: 0
@@ -23,6 +24,10 @@ logger: csv              # csv: metrics.csv only | tensorboard: metrics.csv plus
 progress: true           # a bar on a terminal, plain lines otherwise
 checkpoint_every: 100    # episodes; 0 disables checkpoints
 resume: false            # false: new run | true: continue the run in this directory | auto: finish it if needed
+population:
+  size: 1                # sweeps (-m): up to this many runs trained together in one process
+  group: null            # set by the population sweeper: the group of runs this job trains ...
+  manifest: null         # ... listed in this file
 
 hydra:
   run:
@@ -35,4 +40,5 @@ hydra:
       override_dirname:
         # Options that do not change what a run computes stay out of its directory name,
         # so a sweep rerun with resume=auto finds its runs again.
-        exclude_keys: [resume, progress, threads, logger, checkpoint_every, hydra.launcher.n_jobs]
+        exclude_keys: [resume, progress, threads, logger, checkpoint_every, hydra.launcher.n_jobs,
+                       population.size, population.group, population.manifest]

@@ -24,6 +24,17 @@ def make_tensorboard(cfg: DictConfig, run_dir: Path):
     return TensorboardLogger(exp_name="tensorboard", log_dir=str(run_dir))
 
 
+def run_job(cfg: DictConfig, output_dir: Path) -> float | None:
+    """What one Hydra job does: train its run in ``output_dir`` and return its objective, or,
+    for a population sweep's job, train its group of runs (each in its own directory)."""
+    if cfg.population.group is None:
+        return run(cfg, output_dir)[OBJECTIVE]
+    from torchrl_delight.study.population import group_members
+
+    run_population(*group_members(cfg))
+    return None
+
+
 def run(cfg: DictConfig, run_dir: Path) -> dict:
     """Train one agent in ``run_dir``; returns its summary."""
     return run_population([cfg], [run_dir])[0]
@@ -40,6 +51,7 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
     """
     actions, refused = {}, []
     for i, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs)):
+        Path(run_dir).mkdir(parents=True, exist_ok=True)  # a population member's, which Hydra does not make
         try:
             validate(cfg)
             actions[i] = check_run_dir(run_dir, cfg.resume)
@@ -90,4 +102,4 @@ def fail(message: str) -> None:
     raise SystemExit(2)
 
 
-__all__ = ["OBJECTIVE", "ConfigError", "fail", "run", "run_population"]
+__all__ = ["OBJECTIVE", "ConfigError", "fail", "run", "run_job", "run_population"]

@@ -116,6 +116,12 @@ def validate(cfg: DictConfig) -> None:
     _choice("progress", cfg.progress, (True, False))
     _choice("optim.fused", cfg.optim.fused, (True, False))
     _non_negative_int("checkpoint_every", cfg.checkpoint_every)
+    _positive("population.size", cfg.population.size, integer=True)
+    if cfg.population.size > 1 and cfg.collector == "torchrl":
+        raise ConfigError(
+            f"collector=torchrl is not allowed with population.size={cfg.population.size}: "
+            "TorchRL's collector runs solo runs only; use collector=fast"
+        )
 
     env = cfg.env
     _positive("env.episodes", env.episodes, integer=True)

@@ -1,0 +1,109 @@
+"""Population sweeps: a sweep's runs trained in groups, many per process.
+
+``python train.py -m <sweep> population.size=N`` expands the sweep as Hydra's basic
+sweeper does, then groups runs that can share a process (same everything but the
+:data:`MEMBER_KEYS`) into groups of up to N, and launches one job per group with the
+configured launcher (joblib workers locally, one SLURM job each under submitit).
+A group's job trains its members side by side, each in the run directory it would
+have had as a job of its own (``population.size`` is not part of that name), so a
+rerun finds finished runs and skips them, and the report reads population and solo
+runs alike.
+
+The groups of one batch of jobs are listed in a manifest file under the sweep
+directory (``.population/``); a group's job reads its members' configs and run
+directories from there (``population.manifest``, ``population.group``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from torchrl_delight.study.config import check_run_dir
+from torchrl_delight.study.runlog import atomic_write_text
+
+# What the members of one population may differ in; runs that differ in anything
+# else (the task, the method, the network, the budget, ...) go to different groups.
+MEMBER_KEYS = ("seed", "eta", "method.threshold", "resume", "progress", "population")
+MANIFEST_DIR = ".population"
+
+
+def group_key(cfg: DictConfig) -> str:
+    """Runs with the same key can be trained as one population."""
+    container = OmegaConf.to_container(cfg, resolve=True)
+    for dotted in MEMBER_KEYS:
+        *parents, leaf = dotted.split(".")
+        node = container
+        for parent in parents:
+            node = node.get(parent, {})
+        node.pop(leaf, None)
+    return json.dumps(container, sort_keys=True)
+
+
+def plan_groups(jobs: list[dict], size: int) -> list[list[dict]]:
+    """Groups of up to ``size`` jobs with equal keys, in the sweep's order of first appearance."""
+    by_key: dict[str, list[dict]] = {}
+    for job in jobs:
+        by_key.setdefault(job["key"], []).append(job)
+    return [members[i : i + size] for members in by_key.values() for i in range(0, len(members), size)]
+
+
+class GroupingSweeper(BasicSweeper):
+    """Hydra's basic sweeper, whose jobs are groups of up to ``population.size`` runs.
+
+    With ``population.size=1`` it launches the basic sweeper's jobs unchanged.
+    """
+
+    def get_job_batch(self):
+        batch = super().get_job_batch()
+        size = int(self.config.population.size)
+        if size <= 1:
+            return batch
+        jobs = [job for job in (self._describe(overrides) for overrides in batch) if job is not None]
+        groups = plan_groups(jobs, size)
+        manifest = Path(self.config.hydra.sweep.dir) / MANIFEST_DIR / f"batch-{self.batch_index}.json"
+        manifest.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(
+            manifest,
+            json.dumps({"groups": [[{"run_dir": j["run_dir"], "config": j["config"]} for j in g] for g in groups]}) + "\n",
+        )
+        return [
+            [
+                *group[0]["overrides"],
+                f"population.group={i}",
+                f"population.manifest={manifest}",
+                f"hydra.sweep.subdir={MANIFEST_DIR}/batch-{self.batch_index}/group-{i}",
+            ]
+            for i, group in enumerate(groups)
+        ]
+
+    def _describe(self, overrides) -> dict | None:
+        """A job's run directory, config and group key; None for a finished run that will be skipped."""
+        sweep_config = self.hydra_context.config_loader.load_sweep_config(self.config, list(overrides))
+        HydraConfig.instance().set_config(sweep_config)  # resolves ${hydra:...} in the run directory's name
+        run_dir = Path(sweep_config.hydra.sweep.dir) / str(sweep_config.hydra.sweep.subdir)
+        with open_dict(sweep_config):
+            del sweep_config["hydra"]
+        try:
+            if check_run_dir(run_dir, sweep_config.resume) == "skip":
+                print(f"already finished: {run_dir}", flush=True)
+                return None
+        except ValueError:
+            pass  # the group's job reports it, after training the others
+        return {
+            "overrides": list(overrides),
+            "run_dir": str(run_dir.resolve()),
+            "config": OmegaConf.to_container(sweep_config, resolve=True),
+            "key": group_key(sweep_config),
+        }
+
+
+def group_members(cfg: DictConfig) -> tuple[list[DictConfig], list[Path]]:
+    """The configs and run directories of the group a population job trains."""
+    manifest = json.loads(Path(cfg.population.manifest).read_text())
+    group = manifest["groups"][int(cfg.population.group)]
+    return [OmegaConf.create(member["config"]) for member in group], [Path(member["run_dir"]) for member in group]
