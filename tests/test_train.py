@@ -157,6 +157,7 @@ BAD_INPUTS = [
     (["method=dqn", "method.diagnostics_every=0"], "method.diagnostics_every=0 is not allowed: must be a positive integer"),
     (["optim.fused=maybe"], "optim.fused='maybe' is not allowed: choose one of true, false"),
     (["-m", "seed=0,1", "eta=1,-2"], "eta=-2 is not allowed: must be a finite positive number"),
+    (["-m", "hydra.sweep.subdir=a=b"], "'hydra.sweep.subdir=a=b' is not a valid override: mismatched input '='"),
 ]
 
 

@@ -72,13 +72,12 @@ def _sweep_combinations(overrides: list[str], config_dir: Path) -> list[list[str
     ``interval(...)``, say) the crossing of their bounds and choices covers the values
     they may sample.
     """
-    parser = OverridesParser.create()
-    parsed = parser.parse_overrides(overrides)
+    parsed = _parsed(overrides)
     fixed = [o.input_line for o in parsed if not o.is_sweep_override()]
     preset = _compose(fixed, config_dir).hydra.sweeper.get("params") or {}
     from_config = [f"{key}={value}" for key, value in preset.items()]
     cli_keys = {o.key_or_group for o in parsed}
-    merged = [o for o in parser.parse_overrides(from_config) if o.key_or_group not in cli_keys] + parsed
+    merged = [o for o in _parsed(from_config) if o.key_or_group not in cli_keys] + parsed
     axes = []
     for override in merged:
         if not override.is_sweep_override():
@@ -88,6 +87,18 @@ def _sweep_combinations(overrides: list[str], config_dir: Path) -> list[list[str
         if values is not None:
             axes.append([f"{override.get_key_element()}={value}" for value in values])
     return [list(job) for job in itertools.product(*axes)]
+
+
+def _parsed(overrides: list[str]) -> list:
+    """The parsed overrides; a malformed one is a one-line error that names it."""
+    parser = OverridesParser.create()
+    for override in overrides:
+        try:
+            parser.parse_override(override)
+        except HydraException as error:
+            reason = " ".join(str(error).split("See https://")[0].split())
+            raise ConfigError(f"{override!r} is not a valid override: {reason}") from None
+    return parser.parse_overrides(overrides)
 
 
 def _check_plugins(overrides: list[str]) -> None:

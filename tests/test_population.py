@@ -1,0 +1,149 @@
+"""Population mode: a sweep's runs trained together, each exactly the algorithm of its solo run."""
+
+import copy
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_delight.study.app import run_population
+from torchrl_delight.study.cli import check_command_line
+from torchrl_delight.study.config import ConfigError
+from torchrl_delight.study.modules import make_actor, make_critic
+from torchrl_delight.study.trainers.losses import make_pg_loss
+from torchrl_delight.study.trainers.optim import MemberAdam
+from torchrl_delight.study.trainers.pg import make_collector, update
+from training import CONFIG_DIR, compose_config, metrics, summary, train_command, train_in_process, without_wall_time
+
+MEMBERS = [(0, 1.0), (1, 0.3), (2, 3.0)]  # (seed, eta)
+
+
+def population(members, *overrides):
+    cfgs = [compose_config([f"seed={seed}", f"eta={eta}", *overrides]) for seed, eta in members]
+    seeds = [seed for seed, _ in members]
+    actor, critic = make_actor(4, 2, 32, seeds), make_critic(4, 32, seeds)
+    loss = make_pg_loss(cfgs, actor, critic)
+    optimizer = MemberAdam([(actor.parameters(), 1e-2), (critic.parameters(), 1e-2)], len(members))
+    return loss, optimizer, make_collector(cfgs, actor)
+
+
+@pytest.mark.parametrize("normalize", ["false", "true"])
+@pytest.mark.parametrize("method", ["dpg", "reinforce"])
+def test_one_population_update_equals_each_members_solo_update(method, normalize):
+    overrides = [f"method={method}", f"method.normalize_advantage={normalize}"]
+    loss, optimizer, collector = population(MEMBERS, *overrides)
+    batch, _ = collector.collect([1] * len(MEMBERS))
+    solos = [population([member], *overrides) for member in MEMBERS]
+    outs = update(loss, optimizer, batch.clone(), [True] * len(MEMBERS))
+    for k, (solo_loss, solo_optimizer, _) in enumerate(solos):
+        row = batch[k : k + 1]
+        row = row[:, : int(row["collector", "mask"].sum())]  # the member's own episode, unpadded
+        solo_out = update(solo_loss, solo_optimizer, row.clone(), [True])[0]
+        for key, value in solo_out.items():
+            assert outs[k][key] == pytest.approx(value, rel=1e-5, abs=1e-6), key
+        for mine, solo in zip(loss.parameters(), solo_loss.parameters()):
+            torch.testing.assert_close(mine.grad[k], solo.grad[0], rtol=1e-4, atol=1e-6)
+            torch.testing.assert_close(mine.detach()[k], solo.detach()[0], rtol=1e-5, atol=1e-6)
+
+
+def test_a_member_that_sits_out_is_not_stepped():
+    loss, optimizer, collector = population(MEMBERS)
+    batch, stats = collector.collect([1, 0, 1])
+    before = [p.detach().clone() for p in loss.parameters()]
+    state_before = optimizer.member_state(1)
+    update(loss, optimizer, batch, [True, False, True])
+    for p, old in zip(loss.parameters(), before):
+        assert torch.equal(p.detach()[1], old[1]) and not torch.equal(p.detach()[0], old[0])
+    assert all(torch.equal(a, b) for a, b in zip(optimizer.member_state(1)["step"], state_before["step"]))
+    assert stats[1] == []
+
+
+def train_members(tmp_path, name, members, *overrides):
+    cfgs = [compose_config([f"seed={seed}", f"eta={eta}", *overrides]) for seed, eta in members]
+    dirs = [Path(tmp_path) / name / f"seed={seed},eta={eta}" for seed, eta in members]
+    run_population(cfgs, dirs)
+    return dirs
+
+
+def test_a_member_does_not_depend_on_its_neighbours(tmp_path):
+    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=40")[0]
+    crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in range(16) if seed != 1][:7] + [(1, 1.0)], "episodes=40")
+    among = crowd[-1]
+    rows_alone, rows_among = metrics(alone), metrics(among)
+    # Same episodes, step for step; the losses agree to float rounding (batched kernels
+    # round differently for different numbers of members).
+    assert [r["length"] for r in rows_alone] == [r["length"] for r in rows_among]
+    for a, b in zip(rows_alone, rows_among):
+        for key in ("loss_actor", "loss_value", "gate_mean", "entropy"):
+            assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-4, abs=1e-6), key
+
+
+def test_same_population_same_metrics(tmp_path):
+    first = train_members(tmp_path, "a", MEMBERS, "episodes=25")
+    second = train_members(tmp_path, "b", MEMBERS, "episodes=25")
+    for a, b in zip(first, second):
+        assert without_wall_time(metrics(a)) == without_wall_time(metrics(b))
+    assert len({tuple(r["length"] for r in metrics(d)) for d in first}) == 3  # the members differ
+
+
+def test_a_population_continued_from_its_checkpoints_gives_the_uninterrupted_metrics(tmp_path):
+    full = train_members(tmp_path, "full", MEMBERS, "episodes=8", "checkpoint_every=4")
+    train_members(tmp_path, "cut", MEMBERS, "episodes=4", "checkpoint_every=4")
+    cut = train_members(tmp_path, "cut", MEMBERS, "episodes=8", "checkpoint_every=4", "resume=true")
+    for a, b in zip(full, cut):
+        assert without_wall_time(metrics(a)) == without_wall_time(metrics(b))
+        torch.load(b / "checkpoint.pt", weights_only=True)
+
+
+def test_a_population_sweep_writes_each_run_where_its_solo_job_would(tmp_path):
+    args = ["-m", "seed=0,1", "eta=0.3,3", "episodes=6", "progress=false", f"hydra.sweep.dir={tmp_path}"]
+    result = train_command(*args, "population.size=3", check=True)
+    assert "Launching 2 jobs" in result.stdout + result.stderr  # 4 runs in groups of 3 and 1
+    runs = sorted(p.parent.name for p in tmp_path.glob("*/summary.json"))
+    assert runs == ["episodes=6,eta=0.3,seed=0", "episodes=6,eta=0.3,seed=1", "episodes=6,eta=3,seed=0", "episodes=6,eta=3,seed=1"]
+    assert {(summary(tmp_path / r)["seed"], summary(tmp_path / r)["eta"]) for r in runs} == {(0, 0.3), (0, 3.0), (1, 0.3), (1, 3.0)}
+    again = train_command(*args, "population.size=3", "resume=auto", check=True)
+    assert again.stdout.count("already finished") == 4
+
+
+def test_a_refused_member_does_not_stop_its_group(tmp_path):
+    existing = tmp_path / "seed1"
+    train_in_process(existing, "seed=1", "episodes=3")
+    result = train_command(
+        "-m", "seed=0,1,2", "episodes=5", "progress=false", "population.size=3", f"hydra.sweep.dir={tmp_path}",
+        "hydra.sweep.subdir=seed${seed}",
+    )
+    assert result.returncode != 0 and "already holds a run" in result.stderr
+    assert summary(tmp_path / "seed0")["episodes"] == summary(tmp_path / "seed2")["episodes"] == 5
+    assert summary(existing)["episodes"] == 3
+
+
+def test_runs_that_cannot_share_a_process_go_to_different_groups(tmp_path):
+    result = train_command(
+        "-m", "method=dpg,reinforce", "seed=0,1", "episodes=3", "progress=false", "population.size=4",
+        f"hydra.sweep.dir={tmp_path}", check=True,
+    )
+    assert "Launching 2 jobs" in result.stdout + result.stderr  # gated and ungated runs apart
+    assert len(list(tmp_path.glob("*/summary.json"))) == 4
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["-m", "seed=0,1", "population.size=0"], "population.size=0 is not allowed: must be a positive integer"),
+    (["-m", "seed=0,1", "population.size=2", "collector=torchrl"], "collector=torchrl is not allowed with population.size=2"),
+])
+def test_bad_population_options_are_refused_in_one_line(argv, message):
+    with pytest.raises(ConfigError, match=message):
+        check_command_line(argv, CONFIG_DIR)
+
+
+def test_a_population_and_its_solo_runs_are_the_same_algorithm_at_the_start():
+    # Before any update, a member's first episode is its solo run's first episode.
+    loss, _, collector = population(MEMBERS)
+    batch, stats = collector.collect([1] * 3)
+    for k, member in enumerate(MEMBERS):
+        _, _, solo_collector = population([member])
+        solo_batch, solo_stats = solo_collector.collect([1])
+        assert stats[k] == solo_stats[0]
+        length = stats[k][0].length
+        assert torch.equal(batch[k, :length]["action"], solo_batch[0, :length]["action"])
+    assert copy.deepcopy(loss).group_dims == 1
