@@ -21,3 +21,16 @@ def test_throughput_benchmark_quick_run_writes_every_contest(tmp_path, monkeypat
     assert len(results["samples"]["sweep_parallel"]) == 1
     for contest in results["contests"]:
         assert math.isfinite(contest["ratio"]) and contest["ratio"] > 0
+
+
+@pytest.mark.slow
+def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import population
+
+    out = tmp_path / "population.json"
+    population.main(["--episodes", "2", "--out", str(out)])
+    results = json.loads(out.read_text())
+    assert [row["contest"] for row in results["rows"]] == list(population.SIZES)
+    assert results["rows"][0]["speedup"] == 1.0
+    assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in results["rows"])

@@ -6,7 +6,7 @@ import contextlib
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDictBase, is_tensor_collection
+from tensordict import TensorDict, TensorDictBase, is_tensor_collection
 from tensordict.nn import CompositeDistribution, dispatch
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
@@ -171,34 +171,47 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     def _write_td1_advantage(self, tensordict: TensorDictBase) -> None:
         """What the plain TD(1) estimator writes (advantage, value target, state value), computed directly.
 
-        ``V(s)`` and ``V(s')`` come from one critic call on the batch's states and next
-        states stacked along time; the returns from :func:`td1_returns`.
+        ``V(s)`` comes from one critic call on the batch; ``V(s')`` only where a return
+        bootstraps from it (a trajectory cut short, and the batch's last step), which
+        on whole episodes is a handful of states. The returns come from :func:`td1_returns`.
         """
-        estimator = self.value_estimator
-        keys = estimator.tensor_keys
-        critic_in = self.critic_network.in_keys
+        keys = self.value_estimator.tensor_keys
         time_dim = tensordict.ndim - 1
-        states = torch.cat(
-            [tensordict.select(*critic_in), tensordict.get("next").select(*critic_in)], dim=time_dim
-        )
+        reward = tensordict.get(("next", keys.reward))
+        done = tensordict.get(("next", keys.done))
+        terminated = tensordict.get(("next", keys.terminated), None)
+        terminated = done if terminated is None else terminated
         with torch.no_grad(), (
             self.critic_network_params.detach().to_module(self.critic_network)
             if self.functional
             else contextlib.nullcontext()
         ):
-            values = self.critic_network(states).get(keys.value)
-        value, next_value = values.chunk(2, dim=time_dim)
-        terminated = tensordict.get(("next", keys.terminated), None)
-        done = tensordict.get(("next", keys.done))
-        reward = tensordict.get(("next", keys.reward))
-        gamma = float(estimator.gamma)
+            value = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
+            next_value = self._bootstrap_values(tensordict.get("next"), done & ~terminated, value, time_dim)
         target = td1_returns(
-            reward, next_value, done, done if terminated is None else terminated, gamma,
-            time_dim=time_dim - reward.ndim,
+            reward, next_value, done, terminated, float(self.value_estimator.gamma), time_dim=time_dim - reward.ndim
         )
         tensordict.set(keys.value_target, target)
         tensordict.set(keys.advantage, target - value)
         tensordict.set(keys.value, value)
+
+    def _bootstrap_values(self, following: TensorDictBase, cut: torch.Tensor, like: torch.Tensor, time_dim: int):
+        """``V(s')`` where TD(1) reads it (``cut`` steps and the last one), zero elsewhere."""
+        needed = cut.squeeze(-1).clone()
+        needed[..., -1] = True
+        count = int(needed.sum(-1).max())
+        # Per trajectory row, the needed time steps first (a stable sort keeps their order).
+        index = torch.argsort((~needed).to(torch.int8), dim=-1, stable=True)[..., :count]
+        gathered = {}
+        for key in self.critic_network.in_keys:
+            source = following.get(key)
+            features = source.shape[time_dim + 1 :]
+            spread = index.reshape(*index.shape, *(1,) * len(features)).expand(*index.shape, *features)
+            gathered[key] = torch.gather(source, time_dim, spread)
+        states = TensorDict(gathered, batch_size=index.shape)
+        values = self.critic_network(states).get(self.value_estimator.tensor_keys.value)
+        spread = index.reshape(*index.shape, *(1,) * (values.ndim - index.ndim)).expand_as(values)
+        return torch.zeros_like(like).scatter(time_dim, spread, values)
 
     def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, mask: torch.Tensor | None) -> torch.Tensor:
         """A per-sample loss reduced as ``ReinforceLoss`` does, or per group with ``group_dims``."""

@@ -87,26 +87,27 @@ class FastEpisodeCollector:
                 for env, seed in zip(self.envs[k][n:], self._reset_seeds[k][n:]):
                     env.reset(seed=seed)
         lengths = np.zeros((self.members, self.n_envs), dtype=np.int64)
-        alive = [(k, i) for k, n in enumerate(counts) for i in range(n)]
+        # The live episodes, as (member, environment) index arrays, in member then environment order.
+        live_k = np.array([k for k, n in enumerate(counts) for _ in range(n)], dtype=np.int64)
+        live_i = np.array([i for n in counts for i in range(n)], dtype=np.int64)
         members, slots = np.arange(self.members)[:, None], np.arange(self.n_envs)[None, :]
         shaping = self.reward_shaping
-        while alive:
+        while len(live_k):
             current = torch.from_numpy(self._obs[members, slots, lengths])
-            actions = self._actions(current, alive)
-            still_alive = []
-            for k, i in alive:
+            actions = self._actions(current, live_k, live_i).tolist()
+            going_on = []
+            for j, (k, i) in enumerate(zip(live_k.tolist(), live_i.tolist())):
                 t = lengths[k, i]
-                obs, reward, terminated, truncated, _ = self.envs[k][i].step(actions[k][i])
+                obs, reward, terminated, truncated, _ = self.envs[k][i].step(actions[j])
                 self._obs[k, i, t + 1] = obs
-                self._action[k, i, t] = actions[k][i]
+                self._action[k, i, t] = actions[j]
                 self._true_reward[k, i, t] = reward
                 self._reward[k, i, t] = reward if shaping == "none" else shaped_reward(shaping, reward, obs, terminated)
                 self._terminated[k, i, t] = terminated
                 self._truncated[k, i, t] = truncated
                 lengths[k, i] = t + 1
-                if not (terminated or truncated):
-                    still_alive.append((k, i))
-            alive = still_alive
+                going_on.append(not (terminated or truncated))
+            live_k, live_i = live_k[going_on], live_i[going_on]
         batch = self._as_tensordict(counts, lengths)
         stats = [
             [EpisodeStats(float(self._true_reward[k, i, :n].sum()), float(self._reward[k, i, :n].sum()), int(n))
@@ -117,22 +118,18 @@ class FastEpisodeCollector:
             self._episodes_started[k] += n
         return batch, stats
 
-    def _actions(self, observation: torch.Tensor, alive: list[tuple[int, int]]) -> list[list[int]]:
-        """Every live episode's action, from one policy call; member k's draws come from its own stream."""
+    def _actions(self, observation: torch.Tensor, live_k: np.ndarray, live_i: np.ndarray) -> np.ndarray:
+        """The live episodes' actions, from one policy call; member k's draws come from its own stream."""
         with torch.no_grad():
             logits = self.logits(observation)
             if self.deterministic:
-                return logits.argmax(-1).tolist()
-            cumulative = logits.softmax(-1).cumsum(-1)
-        uniform = np.zeros(cumulative.shape[:2], dtype=np.float32)
-        by_member: dict[int, list[int]] = {}
-        for k, i in alive:
-            by_member.setdefault(k, []).append(i)
-        for k, slots in by_member.items():
-            uniform[k, slots] = self._action_rngs[k].random(len(slots))
+                return logits.argmax(-1).numpy()[live_k, live_i]
+            cumulative = logits.softmax(-1).cumsum(-1).numpy()[live_k, live_i]
+        # One draw per live episode, member k's from its stream in environment order.
+        uniform = np.array([self._action_rngs[k].random() for k in live_k.tolist()], dtype=np.float32)
         # Inverse-CDF sampling: the first action whose cumulative probability exceeds u.
-        index = (cumulative < torch.from_numpy(uniform).unsqueeze(-1)).sum(-1)
-        return index.clamp_max(cumulative.shape[-1] - 1).tolist()
+        index = (cumulative < uniform[:, None]).sum(-1)
+        return np.minimum(index, cumulative.shape[-1] - 1)
 
     def _as_tensordict(self, counts: list[int], lengths: np.ndarray) -> TensorDictBase:
         horizon = max(max(int(lengths[k, :n].sum()) for k, n in enumerate(counts)), 1)
