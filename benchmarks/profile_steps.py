@@ -27,6 +27,7 @@ import torch  # noqa: E402
 from throughput import pipeline  # noqa: E402
 from torchrl_delight.objectives import dqn, reinforce  # noqa: E402
 from torchrl_delight.study import collectors, replay, runlog  # noqa: E402
+from torchrl_delight.study.collectors import episodes  # noqa: E402
 from torchrl_delight.study.trainers import optim  # noqa: E402
 
 SPENT: dict[str, float] = defaultdict(float)
@@ -51,13 +52,14 @@ def instrument() -> None:
     timed(gymnasium.wrappers.TimeLimit, "step", "env.step (Gymnasium)")
     timed(gymnasium.wrappers.TimeLimit, "reset", "env.reset")
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
-    timed(collectors, "nested_tensordict", "building the episode TensorDict")
+    timed(episodes, "nested_tensordict", "building the episode TensorDict")
     timed(replay.TransitionBuffer, "add", "replay add")
     timed(replay.TransitionBuffer, "sample", "replay sample (TensorDict batch)")
     timed(reinforce.DelightReinforceLoss, "forward", "loss forward")
     timed(dqn.DelightDQNLoss, "forward", "loss forward")
     timed(torch.Tensor, "backward", "backward")
-    timed(optim.LeanAdam, "step", "Adam step")
+    timed(optim.LeanAdam, "step", "Adam step")  # DQN
+    timed(optim.MemberAdam, "step", "Adam step")  # policy gradient (a population of one)
     timed(runlog.MetricsLog, "log", "metrics.csv row")
     # policy forward inside the episode collector
     original = collectors.FastEpisodeCollector.collect

@@ -34,12 +34,13 @@ from hydra.core.global_hydra import GlobalHydra  # noqa: E402
 
 import plain_dqn  # noqa: E402
 import plain_pg  # noqa: E402
+import plain_pg_slow  # noqa: E402
 from torchrl_delight.study.app import run  # noqa: E402
 from torchrl_delight.study.runlog import read_metrics  # noqa: E402
 
 # DQN runs 300 episodes (about 30k env steps, half a minute): shorter runs here vary
 # by +-20% from one to the next.
-FULL = {"pg_episodes": 400, "dqn_episodes": 300, "pg16_episodes": 1600, "sweep_episodes": 2000, "learning_starts": 1000}
+FULL = {"pg_episodes": 1000, "dqn_episodes": 300, "pg16_episodes": 1600, "sweep_episodes": 2000, "learning_starts": 1000}
 QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_episodes": 10, "learning_starts": 100}
 
 
@@ -70,6 +71,7 @@ def contenders(budget: dict) -> dict:
     dqn = ["method=delight_dqn", f"episodes={budget['dqn_episodes']}", f"method.learning_starts={starts}"]
     return {
         "plain_pg": lambda: rate_after([(s, t) for s, t, _ in plain_pg.train(episodes=budget["pg_episodes"])]),
+        "plain_pg_slow": lambda: rate_after([(s, t) for s, t, _ in plain_pg_slow.train(episodes=budget["pg_episodes"])]),
         "pipeline_pg": lambda: rate_after(rows_log(pipeline(["method=dpg", f"episodes={budget['pg_episodes']}"]))),
         "pipeline_pg16": lambda: rate_after(
             rows_log(pipeline(["method=dpg", f"episodes={budget['pg16_episodes']}", "episodes_per_batch=16"]))
@@ -108,9 +110,10 @@ def machine() -> dict:
 
 
 CONTESTS = [
-    ("PG pipeline / plain PG loop", "pipeline_pg", "plain_pg", 1.0),
+    ("PG pipeline / plain PG loop (efficient)", "pipeline_pg", "plain_pg", 1.0),
+    ("PG pipeline / plain PG loop (slow: Categorical per step, graphs kept)", "pipeline_pg", "plain_pg_slow", 1.0),
     ("DQN pipeline / plain DQN loop", "pipeline_dqn", "plain_dqn", 1.0),
-    ("PG, 16 episodes per batch / plain single-env loop", "pipeline_pg16", "plain_pg", 3.0),
+    ("PG, 16 episodes per batch / plain single-env loop (efficient)", "pipeline_pg16", "plain_pg", 3.0),
     ("4-run parallel multirun / sequential", "sweep_parallel", "sweep_sequential", 1.7),
 ]
 

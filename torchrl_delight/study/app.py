@@ -51,7 +51,6 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
     """
     actions, refused = {}, []
     for i, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs)):
-        Path(run_dir).mkdir(parents=True, exist_ok=True)  # a population member's, which Hydra does not make
         try:
             validate(cfg)
             actions[i] = check_run_dir(run_dir, cfg.resume)
@@ -64,6 +63,7 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
             summaries[i] = read_summary(run_dirs[i])
     todo = [i for i, action in actions.items() if action != "skip"]
     for i in todo:
+        Path(run_dirs[i]).mkdir(parents=True, exist_ok=True)  # a population member's, which Hydra does not make
         with open_dict(cfgs[i]):
             cfgs[i].resume = actions[i] == "resume"
     if todo:

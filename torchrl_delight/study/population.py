@@ -65,7 +65,8 @@ class GroupingSweeper(BasicSweeper):
             return batch
         jobs = [job for job in (self._describe(overrides) for overrides in batch) if job is not None]
         groups = plan_groups(jobs, size)
-        manifest = Path(self.config.hydra.sweep.dir) / MANIFEST_DIR / f"batch-{self.batch_index}.json"
+        # Absolute: a launcher may start the group's job in another working directory.
+        manifest = (Path(self.config.hydra.sweep.dir) / MANIFEST_DIR / f"batch-{self.batch_index}.json").resolve()
         manifest.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(
             manifest,
@@ -84,8 +85,13 @@ class GroupingSweeper(BasicSweeper):
     def _describe(self, overrides) -> dict | None:
         """A job's run directory, config and group key; None for a finished run that will be skipped."""
         sweep_config = self.hydra_context.config_loader.load_sweep_config(self.config, list(overrides))
-        HydraConfig.instance().set_config(sweep_config)  # resolves ${hydra:...} in the run directory's name
-        run_dir = Path(sweep_config.hydra.sweep.dir) / str(sweep_config.hydra.sweep.subdir)
+        hydra_config = HydraConfig.instance()
+        previous = hydra_config.cfg
+        hydra_config.set_config(sweep_config)  # resolves ${hydra:...} in the run directory's name
+        try:
+            run_dir = Path(sweep_config.hydra.sweep.dir) / str(sweep_config.hydra.sweep.subdir)
+        finally:
+            hydra_config.cfg = previous
         with open_dict(sweep_config):
             del sweep_config["hydra"]
         try:
