@@ -13,7 +13,7 @@ collector: fast          # fast: plain Gymnasium stepping, TorchRL batches | tor
 device: cpu
 threads: 1               # torch threads per run; one is fastest for these small networks
 optim:
-  fused: true            # fused Adam (torchrl_delight.study.trainers.optim.LeanAdam): one kernel per step for all parameters
+  fused: true            # torch's fused Adam kernel: one call per step for all parameters (DQN: LeanAdam, PG: MemberAdam)
 buffer:                  # DQN methods only
   size: 10000
   batch_size: 64

@@ -76,7 +76,7 @@ class FastEpisodeCollector:
 
     def collect(self, counts: list[int]) -> tuple[TensorDictBase, list[list[EpisodeStats]]]:
         """``counts[k]`` episodes of member ``k`` (0: it sits this batch out), and each member's episode stats."""
-        counts = [_episode_count(n, self.n_envs, allow_none=True) for n in counts]
+        counts = [_episode_count(n, self.n_envs, allow_zero=True) for n in counts]
         if len(counts) != self.members:
             raise ValueError(f"counts must give one number per member ({self.members}), got {len(counts)}")
         for k, n in enumerate(counts):
@@ -200,10 +200,10 @@ class FastEpisodeCollector:
                 env.close()
 
 
-def _episode_count(n_episodes: int | None, most: int, allow_none: bool = False) -> int:
+def _episode_count(n_episodes: int | None, most: int, allow_zero: bool = False) -> int:
     if n_episodes is None:
         return most
-    least = 0 if allow_none else 1
+    least = 0 if allow_zero else 1
     if not least <= n_episodes <= most:
         raise ValueError(f"n_episodes must be between {least} and {most} (the collector's n_envs), got {n_episodes}")
     return n_episodes
