@@ -90,3 +90,5 @@ def test_group_settings_are_checked():
     loss = make_loss(group_dims=1)
     with pytest.raises(ValueError, match="threshold must be a finite number"):
         loss.threshold = torch.tensor([0.0, float("nan")])
+    with pytest.raises(ValueError, match="eta as a tensor needs group_dims >= 1"):
+        make_loss(eta=torch.tensor([1.0, 2.0]))

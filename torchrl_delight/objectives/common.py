@@ -22,7 +22,8 @@ class GateSettings:
     and each group is its own batch: advantages are standardised per group, losses
     and diagnostics are reduced per group (shape ``batch_size[:g]``; sum them to
     train every group at once), and ``eta``/``threshold`` may be tensors with one
-    value per group (shape ``batch_size[:g]``).
+    value per group (shape ``batch_size[:g]``). ``DelightReinforceLoss`` takes
+    ``group_dims``; ``DelightDQNLoss`` does not yet.
 
     A loss names its output's keys in two class attributes, ``loss_keys`` (its
     TorchRL base class's ``out_keys``, in their order, always there) and
@@ -45,9 +46,17 @@ class GateSettings:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
         if not (isinstance(group_dims, int) and not isinstance(group_dims, bool) and group_dims >= 0):
             raise ValueError(f"group_dims must be an integer >= 0, got {group_dims!r}")
-        self._eta, self._gate, self._threshold = _setting(eta), gate, _setting(threshold)
         self.group_dims = group_dims
+        self._eta, self._gate, self._threshold = self._setting("eta", eta), gate, self._setting("threshold", threshold)
         self.diagnostics = diagnostics
+
+    def _setting(self, name: str, value) -> float | torch.Tensor:
+        """A checked gate setting as stored: a float, or a detached float tensor of one value per group."""
+        if not isinstance(value, torch.Tensor):
+            return float(value)
+        if not self.group_dims:
+            raise ValueError(f"{name} as a tensor needs group_dims >= 1 (one value per group), got group_dims=0")
+        return value.detach().to(torch.get_default_dtype()).clone()
 
     def _available_out_keys(self) -> list[str]:
         return [*self.loss_keys, *(self.diagnostic_keys if self._diagnostics else ())]
@@ -123,7 +132,7 @@ class GateSettings:
     @eta.setter
     def eta(self, value) -> None:
         check_gate_arguments(eta=value)
-        self._eta = _setting(value)
+        self._eta = self._setting("eta", value)
 
     @property
     def gate(self) -> str:
@@ -141,18 +150,11 @@ class GateSettings:
     @threshold.setter
     def threshold(self, value) -> None:
         check_gate_arguments(threshold=value)
-        self._threshold = _setting(value)
+        self._threshold = self._setting("threshold", value)
 
     def gate_weight(self, chi: torch.Tensor) -> torch.Tensor:
         """The detached gate for delight ``chi`` under this loss's settings."""
         return apply_gate(chi, self._eta, self._gate, self._threshold)
-
-
-def _setting(value) -> float | torch.Tensor:
-    """A checked gate setting as stored: a float, or a detached float tensor (one value per group)."""
-    if isinstance(value, torch.Tensor):
-        return value.detach().to(torch.get_default_dtype()).clone()
-    return float(value)
 
 
 def group_reduce(value: torch.Tensor, mask: torch.Tensor | None, group_dims: int, reduction: str) -> torch.Tensor:
