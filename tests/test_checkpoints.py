@@ -64,3 +64,11 @@ def test_a_checkpoint_holding_other_objects_is_refused_without_running_them(tmp_
     result = train_command("episodes=6", "checkpoint_every=2", "resume=true", f"hydra.run.dir={tmp_path}")
     assert_refused_in_one_line(result, tmp_path, before)
     assert not marker.exists()
+
+
+def test_a_checkpoint_of_another_layout_is_refused_in_one_line(tmp_path):
+    before = interrupted_run(tmp_path)
+    torch.save({"episode": 2, "env_steps": 40, "wall_seconds": 1.0}, tmp_path / "checkpoint.pt")
+    result = train_command("episodes=6", "checkpoint_every=2", "resume=true", f"hydra.run.dir={tmp_path}")
+    assert_refused_in_one_line(result, tmp_path, before)
+    assert "it holds no member state: written by another version of train.py" in result.stderr

@@ -92,3 +92,12 @@ def test_group_settings_are_checked():
         loss.threshold = torch.tensor([0.0, float("nan")])
     with pytest.raises(ValueError, match="eta as a tensor needs group_dims >= 1"):
         make_loss(eta=torch.tensor([1.0, 2.0]))
+
+
+def test_a_per_group_threshold_works_with_a_number_eta_and_shapes_are_checked():
+    episodes = [member_episode(n, seed) for seed, n in enumerate(LENGTHS)]
+    batch = padded(episodes)
+    out = make_loss(eta=1.0, threshold=torch.tensor([0.0, 0.5, -0.5]), group_dims=1)(batch.clone())
+    assert out["gate_mean"].shape == (3,)
+    with pytest.raises(ValueError, match=r"eta has shape \(2,\) but the batch has groups of shape \(3,\)"):
+        make_loss(eta=torch.tensor([1.0, 2.0]), group_dims=1)(batch.clone())

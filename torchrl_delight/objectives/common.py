@@ -154,6 +154,13 @@ class GateSettings:
 
     def gate_weight(self, chi: torch.Tensor) -> torch.Tensor:
         """The detached gate for delight ``chi`` under this loss's settings."""
+        groups = chi.shape[: self.group_dims]
+        for name, value in (("eta", self._eta), ("threshold", self._threshold)):
+            if isinstance(value, torch.Tensor) and value.shape != groups:
+                raise ValueError(
+                    f"{name} has shape {tuple(value.shape)} but the batch has groups of shape {tuple(groups)} "
+                    f"(its first group_dims={self.group_dims} dimensions)"
+                )
         return apply_gate(chi, self._eta, self._gate, self._threshold)
 
 

@@ -146,7 +146,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         loss_value, value_clip_fraction = self.loss_critic(tensordict)
         losses = {"loss_actor": loss_actor, "loss_value": loss_value}
         out = {name: self._reduced(value, tensordict, mask) for name, value in losses.items()}
-        if value_clip_fraction is not None:
+        if value_clip_fraction is not None and not self.group_dims:  # one number for the whole batch: not per group
             out["value_clip_fraction"] = value_clip_fraction
         if diagnose:
             out.update(gate_diagnostics(weight, chi, ell, mask, group_dims=self.group_dims))
@@ -156,7 +156,11 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
         # As in ReinforceLoss: an advantage already in the batch is reused.
         advantage = tensordict.get(self.tensor_keys.advantage, None)
-        if advantage is None and not self.delay_value and _is_plain(self.value_estimator, TD1Estimator):
+        estimator = self.value_estimator
+        direct = (
+            not self.delay_value and _is_plain(estimator, TD1Estimator) and estimator.value_network is self.critic_network
+        )
+        if advantage is None and direct:
             self._write_td1_advantage(tensordict)
             advantage = tensordict.get(self.tensor_keys.advantage)
         elif advantage is None:

@@ -55,4 +55,4 @@ def td1_returns(
     following = out[last] if last < len(out) else next_a[-1]
     for t in range(last - 1, -1, -1):
         following = out[t] = bias[t] + carry[t] * following
-    return torch.from_numpy(np.moveaxis(out, 0, time_dim)).to(reward.dtype)
+    return torch.from_numpy(np.moveaxis(out, 0, time_dim)).to(device=reward.device, dtype=reward.dtype)

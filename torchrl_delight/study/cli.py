@@ -92,13 +92,14 @@ def _sweep_combinations(overrides: list[str], config_dir: Path) -> list[list[str
 def _parsed(overrides: list[str]) -> list:
     """The parsed overrides; a malformed one is a one-line error that names it."""
     parser = OverridesParser.create()
+    parsed = []
     for override in overrides:
         try:
-            parser.parse_override(override)
+            parsed.append(parser.parse_override(override))
         except HydraException as error:
             reason = " ".join(str(error).split("See https://")[0].split())
             raise ConfigError(f"{override!r} is not a valid override: {reason}") from None
-    return parser.parse_overrides(overrides)
+    return parsed
 
 
 def _check_plugins(overrides: list[str]) -> None:

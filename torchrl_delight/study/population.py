@@ -76,7 +76,7 @@ class GroupingSweeper(BasicSweeper):
             [
                 *group[0]["overrides"],
                 f"population.group={i}",
-                f"population.manifest={manifest}",
+                f"population.manifest='{manifest}'",  # quoted: a path may hold , = ( [
                 f"hydra.sweep.subdir={MANIFEST_DIR}/batch-{self.batch_index}/group-{i}",
             ]
             for i, group in enumerate(groups)

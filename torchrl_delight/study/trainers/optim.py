@@ -198,6 +198,8 @@ class MemberAdam:
 
     @torch.no_grad()
     def step(self, active: list[bool] | None = None) -> None:
+        if active is not None and len(active) != self.members:
+            raise ValueError(f"active must give one flag per member ({self.members}), got {len(active)}")
         members = [k for k in range(self.members) if active is None or active[k]]
         if not members:
             return

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_delight.study.runlog import BASE_COLUMNS, MetricsLog, Progress, write_summary
+from torchrl_delight.study.config import ConfigError
+from torchrl_delight.study.runlog import BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, unreadable_checkpoint, write_summary
 from torchrl_delight.study.trainers.checkpoints import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 
 
@@ -28,11 +29,16 @@ class RunBook:
     env_steps: int = 0
     wall_seconds: float = 0.0
     _started: float = field(default_factory=time.perf_counter)
+    _finished_after: float | None = None
 
     def open(self, tensorboard=None, progress: bool = True) -> None:
         """Start the metrics (and, with ``cfg.resume``, restore the checkpoint first)."""
         restored = load_checkpoint(self.run_dir) if self.cfg.resume else None
         if restored is not None:
+            missing = [name for name in self.parts if name not in restored]
+            if missing:  # e.g. a policy-gradient checkpoint written before runs were populations
+                reason = f"it holds no {', '.join(missing)} state: written by another version of train.py"
+                raise ConfigError(unreadable_checkpoint(self.run_dir / CHECKPOINT_FILE, reason))
             for name, part in self.parts.items():
                 part.load_state_dict(restored[name])
             self.episode, self.env_steps = restored["episode"], restored["env_steps"]
@@ -56,6 +62,9 @@ class RunBook:
         return self.episode >= self.total_episodes
 
     def elapsed(self) -> float:
+        """Seconds the run has trained; a finished one stops counting (its population may go on)."""
+        if self._finished_after is not None:
+            return self._finished_after
         return self.wall_seconds + time.perf_counter() - self._started
 
     def log_episode(self, stats, diagnostics: dict) -> None:
@@ -72,11 +81,17 @@ class RunBook:
                 "wall_seconds": self.elapsed(),
             }
         )
+        if self.done:
+            self._finished_after = self.elapsed()
         self.progress.update(row, stats.length)
 
     def checkpoint_due(self, previous_episode: int) -> bool:
+        """A checkpoint boundary was crossed, or the run just finished (a finished run
+        waiting for its population's other members is not saved again)."""
         every = self.cfg.checkpoint_every
-        return bool(every) and (self.episode // every > previous_episode // every or self.done)
+        if not every or self.episode == previous_episode:
+            return False
+        return self.episode // every > previous_episode // every or self.done
 
     def save_if_due(self, previous_episode: int) -> None:
         if not self.checkpoint_due(previous_episode):
