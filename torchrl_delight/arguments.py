@@ -55,8 +55,12 @@ def _or_tensor(value) -> str:
     return " (every entry of a tensor)" if _is_tensor(value) else ""
 
 
-def _shown(value) -> str:
-    return f"tensor {value.detach().flatten().tolist()}" if _is_tensor(value) else repr(value)
+def _shown(value, most: int = 8) -> str:
+    if not _is_tensor(value):
+        return repr(value)
+    entries = value.detach().flatten().tolist()
+    shown = ", ".join(repr(x) for x in entries[:most]) + (f", ... ({len(entries)} entries)" if len(entries) > most else "")
+    return f"tensor [{shown}]"
 
 
 def is_real_number(value) -> bool:
