@@ -164,6 +164,16 @@ class GateSettings:
         return apply_gate(chi, self._eta, self._gate, self._threshold)
 
 
+def is_plain_estimator(estimator, kind) -> bool:
+    """``estimator`` is ``kind`` itself, with no reward averaging: a loss may then compute
+    its estimate directly (a subclass with its own ``value_estimate`` keeps the general route)."""
+    return (
+        isinstance(estimator, kind)
+        and type(estimator).value_estimate is kind.value_estimate
+        and not getattr(estimator, "average_rewards", False)
+    )
+
+
 def group_reduce(value: torch.Tensor, mask: torch.Tensor | None, group_dims: int, reduction: str) -> torch.Tensor:
     """``"mean"`` or ``"sum"`` of a per-sample loss over its unmasked entries, one per group."""
     if reduction == "mean":

@@ -14,7 +14,7 @@ from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, loss_output
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, is_plain_estimator, loss_output
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 
@@ -163,9 +163,7 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         estimator, or TD(0) with reward averaging, goes through ``value_estimate``.
         """
         estimator = self.value_estimator
-        # A subclass with its own value_estimate keeps the general route.
-        plain_td0 = isinstance(estimator, TD0Estimator) and type(estimator).value_estimate is TD0Estimator.value_estimate
-        if plain_td0 and not estimator.average_rewards:
+        if is_plain_estimator(estimator, TD0Estimator):
             keys = estimator.tensor_keys
             reward = tensordict.get(("next", keys.reward))
             terminated = tensordict.get(("next", keys.terminated), None)

@@ -12,7 +12,7 @@ from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
 from torchrl.objectives.value import TD1Estimator
 
-from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, loss_output
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, is_plain_estimator, loss_output
 from torchrl_delight.objectives.returns import td1_returns
 from torchrl_delight.gate import (
     check_gate_arguments,
@@ -158,7 +158,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         advantage = tensordict.get(self.tensor_keys.advantage, None)
         estimator = self.value_estimator
         direct = (
-            not self.delay_value and _is_plain(estimator, TD1Estimator) and estimator.value_network is self.critic_network
+            not self.delay_value and is_plain_estimator(estimator, TD1Estimator) and estimator.value_network is self.critic_network
         )
         if advantage is None and direct:
             self._write_td1_advantage(tensordict)
@@ -270,11 +270,3 @@ def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group
         mask = mask.expand_as(entropy) if mask.shape != entropy.shape else mask
     return masked_mean(entropy, mask, group_dims)
 
-
-def _is_plain(estimator, kind) -> bool:
-    """``estimator`` is ``kind`` itself (a subclass may compute something else) with no reward averaging."""
-    return (
-        isinstance(estimator, kind)
-        and type(estimator).value_estimate is kind.value_estimate
-        and not getattr(estimator, "average_rewards", False)
-    )
