@@ -31,6 +31,9 @@ def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypa
     out = tmp_path / "population.json"
     population.main(["--episodes", "2", "--out", str(out)])
     results = json.loads(out.read_text())
-    assert [row["contest"] for row in results["rows"]] == list(population.SIZES)
-    assert results["rows"][0]["speedup"] == 1.0
-    assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in results["rows"])
+    assert set(results) == set(population.CONTESTS)
+    for name, contest in population.CONTESTS.items():
+        rows = results[name]["rows"]
+        assert [row["contest"] for row in rows] == [population.label(size) for size in contest["sizes"]]
+        assert rows[0]["speedup"] == 1.0
+        assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)

@@ -19,7 +19,7 @@ from torchrl_delight.study.collectors import (
 from torchrl_delight.study.envs import shaped_reward, terrain_height
 from torchrl_delight.study.envs.transforms import RewardShaping, make_torchrl_env
 from helpers import critic as helper_critic
-from helpers import discrete_actor
+from helpers import discrete_actor, q_actor
 from torchrl_delight.study.modules import logits_module, make_actor, make_q_network, q_module
 from torchrl_delight.study.replay import PrioritizedTransitionBuffer, TransitionBuffer
 from training import train_in_process
@@ -130,46 +130,78 @@ def test_both_episode_paths_feed_the_loss_and_train(tmp_path):
         assert np.mean(lengths[-50:]) > np.mean(lengths[:50]) + 5, collector
 
 
+def run_transition_episode(runner, policy, buffer) -> int:
+    while True:
+        (ended,) = runner.step(policy, buffer, [True])
+        if ended is not None:
+            return ended.length
+
+
 def test_fast_and_torchrl_transition_runners_fill_the_buffer_alike():
-    torch.manual_seed(0)
-    q = make_q_network(4, 2, 16)
+    q = make_q_network(4, 2, 16, [0])
     buffers = []
     for runner_class in (FastTransitionRunner, TorchRLTransitionRunner):
-        torch.manual_seed(1)
-        # greedy: TorchRL's Collector draws from torch's RNG itself, so random actions would not line up
-        policy = EpsilonGreedy(q_module(q), 2, epsilon=0.0)
+        # greedy: TorchRL's Collector resets the env with its own draws, so random actions would not line up
+        policy = EpsilonGreedy(q_module(q), 2, [1])
+        policy.epsilon = [0.0]
         runner = (
-            runner_class("CartPole-v1", "none", 5)
+            runner_class("CartPole-v1", "none", [5])
             if runner_class is FastTransitionRunner
             else runner_class("CartPole-v1", policy, "none", 5)
         )
         buffer = TransitionBuffer(1000, 4)
-        lengths = [runner.run_episode(policy, buffer, lambda: None).length for _ in range(3)]
+        lengths = [run_transition_episode(runner, policy, buffer) for _ in range(3)]
         buffers.append((buffer, lengths))
         runner.close()
     (fast, fast_lengths), (torchrl, torchrl_lengths) = buffers
     assert fast_lengths == torchrl_lengths and len(fast) == len(torchrl) == sum(fast_lengths)
     for key in fast._arrays:
-        np.testing.assert_array_equal(fast._arrays[key][: len(fast)], torchrl._arrays[key][: len(torchrl)], err_msg=str(key))
+        np.testing.assert_array_equal(fast._arrays[key][0, : len(fast)], torchrl._arrays[key][0, : len(torchrl)], err_msg=str(key))
+
+
+def test_epsilon_greedy_members_draw_from_their_own_streams():
+    q = make_q_network(4, 3, 16, [0, 1, 2])
+    observation = torch.randn(3, 4)
+    population = EpsilonGreedy(q_module(q), 3, [10, 11, 12])
+    population.epsilon = [1.0, 0.0, 0.5]
+    alone = EpsilonGreedy(q_module(make_q_network(4, 3, 16, [2])), 3, [12])
+    alone.epsilon = [0.5]
+    greedy = q_module(q)(observation).argmax(-1).tolist()
+    for _ in range(20):
+        actions = population(observation, [True, True, True])
+        assert actions[1] == greedy[1]
+        assert actions[2] == alone(observation[2:])[0]  # member 2's draws do not depend on its neighbours
+    assert population(observation, [False, True, False]) == [None, greedy[1], None]
 
 
 def test_transition_buffer_samples_torchrl_layout_and_wraps_around():
-    buffer = TransitionBuffer(capacity=5, obs_size=2)
+    buffer = TransitionBuffer(capacity=5, obs_size=2, seeds=[0, 1])
     for i in range(7):
-        buffer.add(np.full(2, i, np.float32), i % 3, float(i), np.full(2, i + 1, np.float32), i == 6, False)
-    assert len(buffer) == 5
+        buffer.add(0, np.full(2, i, np.float32), i % 3, float(i), np.full(2, i + 1, np.float32), i == 6, False)
+    for i in range(3):
+        buffer.add(1, np.full(2, -i, np.float32), 0, -1.0, np.full(2, 1 - i, np.float32), False, True)
+    assert [buffer.size(0), buffer.size(1)] == [5, 3]
     batch = buffer.sample(64)
-    assert batch.shape == (64,) and batch["next", "reward"].shape == (64, 1)
-    assert set(batch["observation"][:, 0].tolist()) <= {2.0, 3.0, 4.0, 5.0, 6.0}
+    assert batch.shape == (2, 64) and batch["next", "reward"].shape == (2, 64, 1)
+    assert set(batch["observation"][0, :, 0].tolist()) <= {2.0, 3.0, 4.0, 5.0, 6.0}
+    assert set(batch["observation"][1, :, 0].tolist()) <= {0.0, -1.0, -2.0}
     assert torch.equal(batch["next", "observation"], batch["observation"] + 1)
-    assert torch.equal(batch["next", "done"], batch["next", "reward"] == 6)
-    state = buffer.state_dict()
-    copy = TransitionBuffer(capacity=5, obs_size=2)
-    copy.load_state_dict(state)
-    torch.manual_seed(0)
-    a = buffer.sample(8)
-    torch.manual_seed(0)
-    assert torch.equal(copy.sample(8)["observation"], a["observation"])
+    assert torch.equal(batch["next", "done"][0], batch["next", "reward"][0] == 6)
+    assert bool(batch["next", "truncated"][1].all()) and bool(batch["next", "done"][1].all())
+    # A member that does not learn draws nothing: member 0's stream is the same either way.
+    twin = TransitionBuffer(capacity=5, obs_size=2, seeds=[0, 1])
+    for key, array in buffer._arrays.items():
+        twin._arrays[key][...] = array
+    twin._size, twin._cursor = list(buffer._size), list(buffer._cursor)
+    twin.sample(64)
+    twin.sample(8, [True, False])
+    buffer.sample(8, [True, True])
+    assert torch.equal(twin.sample(8)["observation"][0], buffer.sample(8)["observation"][0])
+    # A member's state round-trips on its own.
+    copy = TransitionBuffer(capacity=5, obs_size=2, seeds=[7, 7])
+    copy.load_member_state(1, buffer.member_state(0))
+    assert copy.size(1) == 5 and copy.size(0) == 0
+    assert torch.equal(copy.sample(8, [False, True])["observation"][1], buffer.sample(8, [True, False])["observation"][0])
 
 
 def test_reward_shaping_function_and_transform_agree():
@@ -225,7 +257,7 @@ def test_torchrl_collector_and_replay_buffer_feed_delight_dqn_loss():
 
     env = GymEnv("CartPole-v1", categorical_action_encoding=True)
     env.set_seed(0)
-    q = make_q_network(4, 2, 32)
+    q = q_actor(4, 2)
     policy = TensorDictSequential(q, EGreedyModule(env.action_spec, eps_init=0.5, eps_end=0.5))
     loss = DelightDQNLoss(q, double_dqn=True, delay_value=True, action_space="categorical")
     loss.make_value_estimator(gamma=0.99)
@@ -251,11 +283,12 @@ def test_torchrl_collector_and_replay_buffer_feed_delight_dqn_loss():
 def test_prioritized_transition_buffer_round_trip():
     buffer = PrioritizedTransitionBuffer(capacity=50, obs_size=4)
     for i in range(50):
-        buffer.add(np.random.randn(4).astype(np.float32), i % 2, 1.0, np.random.randn(4).astype(np.float32), False, False)
-    loss = DelightDQNLoss(make_q_network(4, 2, 16), action_space="categorical", delay_value=True)
+        buffer.add(0, np.random.randn(4).astype(np.float32), i % 2, 1.0, np.random.randn(4).astype(np.float32), False, False)
+    loss = DelightDQNLoss(make_q_network(4, 2, 16), action_space="categorical", delay_value=True, group_dims=1)
     loss.make_value_estimator(gamma=0.99)
     batch = buffer.sample(16)
-    loss(batch)["loss"].backward()
+    assert batch.shape == (1, 16)
+    loss(batch)["loss"].sum().backward()
     before = buffer._buffer._sampler._sum_tree.query(0, 50)
     buffer.update_priority(batch)
     assert buffer._buffer._sampler._sum_tree.query(0, 50) != pytest.approx(before)
@@ -263,24 +296,57 @@ def test_prioritized_transition_buffer_round_trip():
 
 def test_dqn_learner_logs_the_loss_of_every_update_and_diagnostics_of_one_in_k():
     from torchrl_delight.study.trainers.dqn import Learner
+    from torchrl_delight.study.trainers.optim import MemberAdam
 
-    torch.manual_seed(0)
-    loss = DelightDQNLoss(make_q_network(4, 2, 16), double_dqn=True, delay_value=True)
+    loss = DelightDQNLoss(make_q_network(4, 2, 16, [0, 1]), double_dqn=True, delay_value=True, group_dims=1)
     loss.make_value_estimator(gamma=0.99)
-    buffer = TransitionBuffer(100, 4)
+    buffer = TransitionBuffer(100, 4, seeds=[0, 1])
+    rng = np.random.default_rng(0)
     for i in range(40):
-        buffer.add(np.random.randn(4).astype(np.float32), i % 2, 1.0, np.random.randn(4).astype(np.float32), i % 9 == 8, False)
+        for k in range(2):
+            buffer.add(k, rng.standard_normal(4, np.float32), i % 2, 1.0, rng.standard_normal(4, np.float32), i % 9 == 8, False)
     seen = []
     loss.register_forward_hook(lambda module, args, out: seen.append(out.detach().clone()))
-    learner = Learner(loss, torch.optim.SGD(loss.parameters(), lr=1e-3), buffer, batch_size=8, learning_starts=10,
+    learner = Learner(loss, MemberAdam([(loss.parameters(), 1e-3)], 2), buffer, batch_size=8, learning_starts=10,
                       diagnostics_every=3)
-    for _ in range(7):
-        learner.step()
-    means = learner.episode_means()
+    for step in range(7):
+        learner.step([True, step < 5])  # member 1 steps its env 5 times only
     diagnosed = [out for out in seen if "gate_mean" in out.keys()]
-    assert means["updates"] == len(seen) == 7 and len(diagnosed) == 3  # updates 0, 3 and 6
-    assert means["loss"] == pytest.approx(torch.stack([out["loss"] for out in seen]).mean().item())
+    assert len(seen) == 7 and len(diagnosed) == 3  # updates 0, 3 and 6
+    member0, member1 = learner.episode_means(0), learner.episode_means(1)
+    assert member0["updates"] == 7 and member1["updates"] == 5
+    assert member0["loss"] == pytest.approx(torch.stack([out["loss"][0] for out in seen]).mean().item())
+    assert member1["loss"] == pytest.approx(torch.stack([out["loss"][1] for out in seen[:5]]).mean().item())
     for key in loss.diagnostic_keys:
-        assert means[key] == pytest.approx(torch.stack([out[key] for out in diagnosed]).mean().item())
-    learner.reset_episode()
-    assert learner.episode_means() == {"updates": 0}
+        assert member0[key] == pytest.approx(torch.stack([out[key][0] for out in diagnosed]).mean().item())
+        assert member1[key] == pytest.approx(torch.stack([out[key][1] for out in diagnosed[:2]]).mean().item())
+    learner.reset_episode(0)
+    assert learner.episode_means(0) == {"updates": 0} and learner.episode_means(1)["updates"] == 5
+
+
+def test_vectorised_cartpole_slots_step_exactly_like_gymnasium_cartpole():
+    from torchrl_delight.study.envs.slots import CartPoleSlots, GymSlots
+
+    def trajectories(slots, episodes=4):
+        rng, seen = np.random.default_rng(0), []
+        for episode in range(episodes):
+            seen.append(np.array([slots.reset(s, seed=100 + s if episode == 0 else None) for s in range(3)]))
+            live = np.arange(3)
+            while len(live):
+                observation, reward, terminated, truncated = slots.step(live, rng.integers(0, 2, len(live)))
+                seen += [live.copy(), observation, reward, terminated, truncated]
+                live = live[~(terminated | truncated)]
+        return seen
+
+    vectorised, gymnasium = trajectories(CartPoleSlots(3)), trajectories(GymSlots("CartPole-v1", 3))
+    assert len(vectorised) == len(gymnasium) > 100
+    for a, b in zip(vectorised, gymnasium):
+        np.testing.assert_array_equal(a, b)
+    # A slot's stream survives a checkpoint: restored, it restarts the same next episode.
+    slots = CartPoleSlots(2)
+    slots.reset(1, seed=7)
+    state = slots.rng_state(1)
+    expected = slots.reset(1)
+    fresh = CartPoleSlots(2)
+    fresh.set_rng_state(1, state)
+    np.testing.assert_array_equal(fresh.reset(1), expected)

@@ -9,8 +9,10 @@ import torch
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.cli import check_command_line
 from torchrl_delight.study.config import ConfigError
-from torchrl_delight.study.modules import make_actor, make_critic
-from torchrl_delight.study.trainers.losses import make_pg_loss
+from torchrl_delight.study.modules import make_actor, make_critic, make_q_network
+from torchrl_delight.study.replay import TransitionBuffer
+from torchrl_delight.study.trainers.dqn import copy_target, gradient_step
+from torchrl_delight.study.trainers.losses import make_dqn_loss, make_pg_loss
 from torchrl_delight.study.trainers.optim import MemberAdam
 from torchrl_delight.study.trainers.pg import make_collector, update
 from training import CONFIG_DIR, compose_config, metrics, summary, train_command, train_in_process, without_wall_time
@@ -46,6 +48,52 @@ def test_one_population_update_equals_each_members_solo_update(method, normalize
             torch.testing.assert_close(mine.detach()[k], solo.detach()[0], rtol=1e-5, atol=1e-6)
 
 
+def dqn_population(members, *overrides):
+    cfgs = [compose_config([f"seed={seed}", f"eta={eta}", *overrides]) for seed, eta in members]
+    loss = make_dqn_loss(cfgs, make_q_network(4, 2, 32, [seed for seed, _ in members]))
+    return loss, MemberAdam([(loss.parameters(), 1e-2)], len(members))
+
+
+@pytest.mark.parametrize("method", ["delight_dqn", "dqn"])
+def test_one_dqn_population_update_equals_each_members_solo_update(method):
+    loss, optimizer = dqn_population(MEMBERS, f"method={method}")
+    buffer = TransitionBuffer(100, 4, seeds=[seed for seed, _ in MEMBERS])
+    generator = torch.Generator().manual_seed(0)
+    for t in range(60):
+        for k in range(len(MEMBERS)):
+            obs, next_obs = torch.randn(2, 4, generator=generator).numpy()
+            buffer.add(k, obs, t % 2, float(k + t % 3), next_obs, t % 11 == 10, t % 13 == 12)
+    for k in range(len(MEMBERS)):  # targets that differ from the online networks, as after training
+        with torch.no_grad():
+            for p in loss.target_value_network_params.values(True, True):
+                p[k].mul_(0.5)
+    batch = buffer.sample(16)
+    out = gradient_step(loss, optimizer, batch.clone(), [True] * len(MEMBERS))
+    for k, member in enumerate(MEMBERS):
+        solo_loss, solo_optimizer = dqn_population([member], f"method={method}")
+        with torch.no_grad():
+            for p in solo_loss.target_value_network_params.values(True, True):
+                p.mul_(0.5)
+        solo_out = gradient_step(solo_loss, solo_optimizer, batch[k : k + 1].clone(), [True])
+        for key in solo_out.keys():
+            torch.testing.assert_close(out[key][k], solo_out[key][0], rtol=1e-5, atol=1e-6, msg=key)
+        for mine, solo in zip(loss.parameters(), solo_loss.parameters()):
+            torch.testing.assert_close(mine.grad[k], solo.grad[0], rtol=1e-4, atol=1e-6)
+            torch.testing.assert_close(mine.detach()[k], solo.detach()[0], rtol=1e-5, atol=1e-6)
+    gradient_step(loss, optimizer, batch, [False, True, False])
+    assert optimizer.counts == [1, 2, 1]
+
+
+def test_a_dqn_member_copies_its_own_target_only():
+    loss, optimizer = dqn_population(MEMBERS, "method=delight_dqn")
+    with torch.no_grad():
+        for p in loss.parameters():
+            p.add_(1.0)
+    copy_target(loss, 1)
+    for online, target in zip(loss.value_network_params.values(True, True), loss.target_value_network_params.values(True, True)):
+        assert torch.equal(online[1], target[1]) and not torch.equal(online[0], target[0])
+
+
 def test_a_member_that_sits_out_is_not_stepped():
     loss, optimizer, collector = population(MEMBERS)
     batch, stats = collector.collect([1, 0, 1])
@@ -54,7 +102,7 @@ def test_a_member_that_sits_out_is_not_stepped():
     update(loss, optimizer, batch, [True, False, True])
     for p, old in zip(loss.parameters(), before):
         assert torch.equal(p.detach()[1], old[1]) and not torch.equal(p.detach()[0], old[0])
-    assert all(torch.equal(a, b) for a, b in zip(optimizer.member_state(1)["step"], state_before["step"]))
+    assert torch.equal(optimizer.member_state(1)["step"], state_before["step"])
     assert stats[1] == []
 
 
@@ -76,6 +124,31 @@ def test_a_member_does_not_depend_on_its_neighbours(tmp_path):
     for a, b in zip(rows_alone, rows_among):
         for key in ("loss_actor", "loss_value", "gate_mean", "entropy"):
             assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-4, abs=1e-6), key
+
+
+DQN_SHORT = ["method=delight_dqn", "method.learning_starts=100", "method.target_update_episodes=3"]
+
+
+def test_a_dqn_member_does_not_depend_on_its_neighbours(tmp_path):
+    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=30", *DQN_SHORT)[0]
+    crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in (0, 2, 3, 4, 5, 6, 7)] + [(1, 1.0)],
+                          "episodes=30", *DQN_SHORT)
+    rows_alone, rows_among = metrics(alone), metrics(crowd[-1])
+    assert [r["length"] for r in rows_alone] == [r["length"] for r in rows_among]
+    assert int(rows_alone[-1]["updates"]) > 0
+    for a, b in zip(rows_alone, rows_among):
+        for key in ("loss", "gate_mean", "td_error_abs_mean", "epsilon"):
+            assert float(a[key] or "nan") == pytest.approx(float(b[key] or "nan"), rel=1e-4, abs=1e-6, nan_ok=True), key
+
+
+def test_a_dqn_population_is_deterministic_and_resumes_from_its_checkpoints(tmp_path):
+    full = train_members(tmp_path, "full", MEMBERS, "episodes=12", "checkpoint_every=6", *DQN_SHORT)
+    again = train_members(tmp_path, "again", MEMBERS, "episodes=12", "checkpoint_every=6", *DQN_SHORT)
+    train_members(tmp_path, "cut", MEMBERS, "episodes=6", "checkpoint_every=6", *DQN_SHORT)
+    cut = train_members(tmp_path, "cut", MEMBERS, "episodes=12", "checkpoint_every=6", "resume=true", *DQN_SHORT)
+    for a, b, c in zip(full, again, cut):
+        assert without_wall_time(metrics(a)) == without_wall_time(metrics(b)) == without_wall_time(metrics(c))
+    assert int(metrics(full[0])[5]["updates"]) > 0  # the cut falls after learning started
 
 
 def test_same_population_same_metrics(tmp_path):
@@ -130,6 +203,8 @@ def test_runs_that_cannot_share_a_process_go_to_different_groups(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["-m", "seed=0,1", "population.size=0"], "population.size=0 is not allowed: must be a positive integer"),
     (["-m", "seed=0,1", "population.size=2", "collector=torchrl"], "collector=torchrl is not allowed with population.size=2"),
+    (["-m", "seed=0,1", "population.size=2", "method=dqn", "buffer.prioritized=true"],
+     "buffer.prioritized=true is not allowed with population.size=2"),
 ])
 def test_bad_population_options_are_refused_in_one_line(argv, message):
     with pytest.raises(ConfigError, match=message):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import unravel_key_list
 
 from torchrl_delight.gate import apply_gate, check_gate_arguments, masked_mean
@@ -22,8 +22,7 @@ class GateSettings:
     and each group is its own batch: advantages are standardised per group, losses
     and diagnostics are reduced per group (shape ``batch_size[:g]``; sum them to
     train every group at once), and ``eta``/``threshold`` may be tensors with one
-    value per group (shape ``batch_size[:g]``). ``DelightReinforceLoss`` takes
-    ``group_dims``; ``DelightDQNLoss`` does not yet.
+    value per group (shape ``batch_size[:g]``). Both losses take ``group_dims``.
 
     A loss names its output's keys in two class attributes, ``loss_keys`` (its
     TorchRL base class's ``out_keys``, in their order, always there) and
@@ -152,6 +151,16 @@ class GateSettings:
         check_gate_arguments(threshold=value)
         self._threshold = self._setting("threshold", value)
 
+    def _valid_mask(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor | None:
+        """The padding mask the loss reduction will apply, broadcast to ``like``."""
+        mask = None
+        for key in self._loss_mask_keys():
+            found = tensordict.get(key, default=None)
+            if found is not None:
+                found = self._expand_loss_mask(found, like)
+                mask = found if mask is None else mask & found
+        return mask
+
     def gate_weight(self, chi: torch.Tensor) -> torch.Tensor:
         """The detached gate for delight ``chi`` under this loss's settings."""
         groups = chi.shape[: self.group_dims]
@@ -174,14 +183,32 @@ def is_plain_estimator(estimator, kind) -> bool:
     )
 
 
-def group_reduce(value: torch.Tensor, mask: torch.Tensor | None, group_dims: int, reduction: str) -> torch.Tensor:
-    """``"mean"`` or ``"sum"`` of a per-sample loss over its unmasked entries, one per group."""
-    if reduction == "mean":
+def group_reduce(
+    value: torch.Tensor,
+    mask: torch.Tensor | None,
+    group_dims: int,
+    reduction: str,
+    weights: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """``"mean"`` or ``"sum"`` of a per-sample loss over its unmasked entries, one per group.
+
+    With ``weights`` (a prioritized buffer's importance weights, shaped like ``value``)
+    the mean is ``sum(w * value) / sum(w)`` and the sum ``sum(w * value)`` per group,
+    as TorchRL reduces a weighted loss over a whole batch.
+    """
+    if reduction not in ("mean", "sum"):
+        raise ValueError(f"reduction must be mean, sum or none with group_dims, got {reduction!r}")
+    if weights is None and reduction == "mean":
         return masked_mean(value, mask, group_dims)
-    if reduction == "sum":
-        kept = value if mask is None else torch.where(mask, value, torch.zeros_like(value))
-        return kept.sum(tuple(range(group_dims, value.ndim)))
-    raise ValueError(f"reduction must be mean, sum or none with group_dims, got {reduction!r}")
+    dims = tuple(range(group_dims, value.ndim))
+    kept = value if mask is None else torch.where(mask, value, torch.zeros_like(value))
+    if weights is None:
+        return kept.sum(dims)
+    weights = weights.reshape(value.shape)
+    if mask is not None:
+        weights = torch.where(mask, weights, torch.zeros_like(weights))
+    total = (kept * weights).sum(dims)
+    return total if reduction == "sum" else total / weights.sum(dims).clamp_min(torch.finfo(value.dtype).tiny)
 
 
 def loss_output(values: dict[str, torch.Tensor]) -> TensorDict:

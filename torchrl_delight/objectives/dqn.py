@@ -14,7 +14,7 @@ from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, is_plain_estimator, loss_output
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, is_plain_estimator, loss_output
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 
@@ -50,6 +50,11 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
             settable between calls. They cost a few percent of a small network's
             update, so a training loop may switch them on only for the updates it logs.
+        group_dims (int): leading batch dimensions that index independent groups
+            (ensemble members, a population of runs): each group's loss and
+            diagnostics are its own batch's means (shape ``batch_size[:group_dims]``;
+            sum the losses to train every group at once), ``eta``/``threshold`` may be
+            tensors of that shape. Defaults to 0.
         **kwargs: passed to :class:`~torchrl.objectives.DQNLoss`
             (``double_dqn``, ``delay_value``, ``action_space``, ``loss_function``, ...).
 
@@ -108,11 +113,12 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         gate: str = "sigmoid",
         threshold: float = 0.0,
         diagnostics: bool = True,
+        group_dims: int = 0,
         **kwargs,
     ) -> None:
         check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
         super().__init__(value_network, **kwargs)
-        self._init_gate(eta, gate, threshold, diagnostics)
+        self._init_gate(eta, gate, threshold, diagnostics, group_dims)
         if self.action_space not in ("categorical", "one_hot"):
             raise ValueError(
                 f"action_space must be categorical or one-hot for DelightDQNLoss, got {self.action_space!r}"
@@ -147,13 +153,23 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             out = {}
             if self._computes_diagnostics:
                 entropy = -(log_softmax.exp() * log_softmax).sum(-1)
-                out = gate_diagnostics(weight, chi, ell, entropy=entropy, td_error_abs_mean=td_error_abs)
+                mask = self._valid_mask(tensordict, like=weight)
+                out = gate_diagnostics(
+                    weight, chi, ell, mask, self.group_dims, entropy=entropy, td_error_abs_mean=td_error_abs
+                )
 
         importance = None
         if self.use_prioritized_weights in (True, "auto"):
             importance = tensordict.get(self.tensor_keys.priority_weight, None)
-        out = {"loss": self._reduce_loss(weight * per_sample, tensordict=tensordict, weights=importance), **out}
+        out = {"loss": self._reduced(weight * per_sample, tensordict, importance), **out}
         return loss_output(self._selected(out))
+
+    def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, weights: torch.Tensor | None) -> torch.Tensor:
+        """The weighted loss reduced as ``DQNLoss`` does, or per group with ``group_dims``."""
+        if not self.group_dims or self.reduction == "none":
+            return self._reduce_loss(value, tensordict=tensordict, weights=weights)
+        mask = self._valid_mask(tensordict, like=value)
+        return group_reduce(value, mask, self.group_dims, self.reduction, weights)
 
     def _td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
         """The value estimator's target ``y`` given the bootstrap value of ``s'``.

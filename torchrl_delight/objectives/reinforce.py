@@ -61,6 +61,11 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             (``loss_critic_type``, ``reduction``, ``delay_value``, ``clip_value``, ...).
         diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
             settable between calls (``loss.diagnostics = False``).
+        group_dims (int): leading batch dimensions that index independent groups
+            (ensemble members, a population of runs, agents). Each group is then its
+            own batch: its own advantage standardisation, losses and diagnostics of
+            shape ``batch_size[:group_dims]`` (sum them to train all groups at once),
+            and ``eta``/``threshold`` may be tensors of that shape. Defaults to 0.
 
     The output holds ``loss_actor`` and ``loss_value`` as ``ReinforceLoss`` does,
     and detached diagnostics: ``gate_mean``, ``gate_kept_fraction`` (share of
@@ -248,15 +253,6 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             entropy = _sum_td_features(entropy)
         return log_prob, entropy
 
-    def _valid_mask(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor | None:
-        """The padding mask the loss reduction will apply, broadcast to ``like``."""
-        mask = None
-        for key in self._loss_mask_keys():
-            found = tensordict.get(key, default=None)
-            if found is not None:
-                found = self._expand_loss_mask(found, like)
-                mask = found if mask is None else mask & found
-        return mask
 
 
 def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group_dims: int = 0) -> torch.Tensor:

@@ -43,9 +43,8 @@ def run(cfg: DictConfig, run_dir: Path) -> dict:
 def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
     """Train the runs of ``cfgs`` side by side in one process, each in its own directory.
 
-    The runs must share a process (the population sweeper groups only such runs):
-    policy-gradient members are trained as one population, DQN members one after
-    another. Each is checked first: a finished run is skipped (``resume=auto``), a
+    The runs must share a process (the population sweeper groups only such runs) and
+    are trained as one population. Each is checked first: a finished run is skipped (``resume=auto``), a
     refused one is reported after the others have trained. Returns the summaries
     of the runs that were not refused, in order.
     """
@@ -85,7 +84,7 @@ def _train(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards: list) -> 
         return train_pg(cfgs, run_dirs, tensorboards)
     from torchrl_delight.study.trainers.dqn import train_dqn
 
-    return [train_dqn(cfg, run_dir, tensorboard=board) for cfg, run_dir, board in zip(cfgs, run_dirs, tensorboards)]
+    return train_dqn(cfgs, run_dirs, tensorboards)
 
 
 def _report(summary: dict, run_dir: Path) -> None:

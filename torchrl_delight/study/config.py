@@ -122,6 +122,11 @@ def validate(cfg: DictConfig) -> None:
             f"collector=torchrl is not allowed with population.size={cfg.population.size}: "
             "TorchRL's collector runs solo runs only; use collector=fast"
         )
+    if cfg.population.size > 1 and cfg.buffer.prioritized:
+        raise ConfigError(
+            f"buffer.prioritized=true is not allowed with population.size={cfg.population.size}: "
+            "prioritized replay (TorchRL's buffer) runs solo runs only; use population.size=1"
+        )
 
     env = cfg.env
     _positive("env.episodes", env.episodes, integer=True)

@@ -1,8 +1,7 @@
 """The study's networks (Linear-ReLU-Linear) wrapped as TorchRL modules.
 
-The policy-gradient networks are :class:`StackedMLP`: one network per member of a
-population, as stacked weights, so one call evaluates every member (a solo run is a
-population of one).
+Every network is a :class:`StackedMLP`: one network per member of a population, as
+stacked weights, so one call evaluates every member (a solo run is a population of one).
 """
 
 from __future__ import annotations
@@ -18,10 +17,6 @@ from torchrl.modules import ProbabilisticActor, QValueActor, ValueOperator
 
 # A member's critic is initialised from its seed plus this, so actor and critic differ.
 CRITIC_SEED_OFFSET = 7_919
-
-
-def mlp(n_in: int, hidden: int, n_out: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, n_out))
 
 
 class StackedMLP(nn.Module):
@@ -88,8 +83,11 @@ def make_critic(n_obs: int, hidden: int, seeds: list[int]) -> ValueOperator:
     return ValueOperator(StackedMLP(n_obs, hidden, 1, [seed + CRITIC_SEED_OFFSET for seed in seeds]), in_keys=["observation"])
 
 
-def make_q_network(n_obs: int, n_actions: int, hidden: int) -> QValueActor:
-    return QValueActor(mlp(n_obs, hidden, n_actions), in_keys=["observation"], spec=CategoricalSpec(n_actions))
+def make_q_network(n_obs: int, n_actions: int, hidden: int, seeds: list[int] = (0,)) -> QValueActor:
+    """An action-value network for each seed's member; actions are integer indices (``"action"``)."""
+    return QValueActor(
+        StackedMLP(n_obs, hidden, n_actions, list(seeds)), in_keys=["observation"], spec=CategoricalSpec(n_actions)
+    )
 
 
 def logits_module(actor: ProbabilisticActor) -> StackedMLP:

@@ -1,6 +1,6 @@
 """Replay buffers that hand the loss TorchRL-layout batches.
 
-:class:`TransitionBuffer` is a uniform ring buffer written one transition at a
+:class:`TransitionBuffer` holds uniform ring buffers (one per member of a population) written one transition at a
 time without building a TensorDict per step (TorchRL's ``ReplayBuffer.add`` +
 ``sample`` cost about 0.25 ms per env step here, more than the whole DQN update
 budget). :class:`PrioritizedTransitionBuffer` is TorchRL's prioritized buffer
@@ -51,41 +51,56 @@ def transition_layout(obs_size: int) -> dict[tuple, tuple[tuple, np.dtype]]:
 
 
 class TransitionBuffer:
-    """Uniform ring buffer of ``(s, a, r, s', terminated, truncated)`` transitions."""
+    """Uniform ring buffers of ``(s, a, r, s', terminated, truncated)``, one per member of a population.
+
+    Every key is one ``[K, capacity, ...]`` array; member ``k`` writes to row ``k``
+    (:meth:`add`) and samples its indices from its own random stream (seeded by its
+    seed), so its batches do not depend on its neighbours. :meth:`sample` returns a
+    ``[K, batch_size]`` batch in TorchRL's layout; a member told not to learn draws
+    nothing and gets copies of its row's first slot (the loss's output for it is not
+    trained on). A solo run's buffer has one member.
+    """
 
     prioritized = False
 
-    def __init__(self, capacity: int, obs_size: int):
-        self.capacity = int(capacity)
+    def __init__(self, capacity: int, obs_size: int, seeds: list[int] = (0,)):
+        self.capacity, self.members = int(capacity), len(seeds)
+        shape = (self.members, self.capacity)
         self._arrays = {
-            key: np.zeros((self.capacity, *shape), dtype=dtype) for key, (shape, dtype) in transition_layout(obs_size).items()
+            key: np.zeros((*shape, *sample), dtype=dtype) for key, (sample, dtype) in transition_layout(obs_size).items()
         }
         # Tensor views of the same memory: writes go through numpy, sampling through torch.
-        self._tensors = {key: torch.from_numpy(array) for key, array in self._arrays.items()}
-        self._cursor = 0
-        self._size = 0
+        self._flat = {key: torch.from_numpy(a).view(-1, *a.shape[2:]) for key, a in self._arrays.items()}
+        self._generators = [torch.Generator().manual_seed(int(seed) + REPLAY_SEED_OFFSET) for seed in seeds]
+        self._cursor = [0] * self.members
+        self._size = [0] * self.members
 
     def __len__(self) -> int:
-        return self._size
+        """Member 0's transitions (a solo run's)."""
+        return self._size[0]
 
-    def add(self, obs, action, reward, next_obs, terminated, truncated) -> None:
-        i = self._cursor
+    def size(self, k: int) -> int:
+        return self._size[k]
+
+    def add(self, k: int, obs, action, reward, next_obs, terminated, truncated) -> None:
+        i = self._cursor[k]
         arrays = self._arrays
-        arrays[("observation",)][i] = obs
-        arrays[("action",)][i] = action
-        arrays[("next", "observation")][i] = next_obs
-        arrays[("next", "reward")][i] = reward
-        arrays[("next", "done")][i] = terminated or truncated
-        arrays[("next", "terminated")][i] = terminated
-        arrays[("next", "truncated")][i] = truncated
-        self._cursor = (i + 1) % self.capacity
-        self._size = min(self._size + 1, self.capacity)
+        arrays[("observation",)][k, i] = obs
+        arrays[("action",)][k, i] = action
+        arrays[("next", "observation")][k, i] = next_obs
+        arrays[("next", "reward")][k, i] = reward
+        arrays[("next", "done")][k, i] = terminated or truncated
+        arrays[("next", "terminated")][k, i] = terminated
+        arrays[("next", "truncated")][k, i] = truncated
+        self._cursor[k] = (i + 1) % self.capacity
+        self._size[k] = min(self._size[k] + 1, self.capacity)
 
-    def extend(self, batch: TensorDictBase) -> None:
-        """Add a TorchRL batch of transitions (e.g. from a ``Collector``)."""
+    def extend(self, batch: TensorDictBase, k: int = 0) -> None:
+        """Add a TorchRL batch of transitions (e.g. from a ``Collector``) to member k's buffer."""
         for t in range(batch.shape[0]):
             row = batch[t]
             self.add(
+                k,
                 row["observation"].numpy(),
                 int(row["action"]),
                 row["next", "reward"].numpy(),
@@ -94,23 +109,40 @@ class TransitionBuffer:
                 bool(row["next", "truncated"]),
             )
 
-    def sample(self, batch_size: int) -> TensorDictBase:
-        index = torch.randint(self._size, (batch_size,))
-        return nested_tensordict({key: tensor.index_select(0, index) for key, tensor in self._tensors.items()}, batch_size)
+    def sample(self, batch_size: int, learning: list[bool] | None = None) -> TensorDictBase:
+        rows = []
+        for k in range(self.members):
+            if learning is None or learning[k]:
+                rows.append(torch.randint(self._size[k], (batch_size,), generator=self._generators[k]) + k * self.capacity)
+            else:
+                rows.append(torch.full((batch_size,), k * self.capacity))
+        index = torch.cat(rows) if self.members > 1 else rows[0]
+        shape = (self.members, batch_size)
+        return nested_tensordict(
+            {key: flat.index_select(0, index).view(*shape, *flat.shape[1:]) for key, flat in self._flat.items()}, shape
+        )
 
     def update_priority(self, batch: TensorDictBase) -> None:
         """Uniform sampling: nothing to update."""
 
-    def state_dict(self) -> dict:
-        """The stored transitions as tensors (a checkpoint is loaded weights-only), cursor and size."""
-        return {"arrays": {"/".join(k): v[: self._size].clone() for k, v in self._tensors.items()},
-                "cursor": self._cursor, "size": self._size}
+    def member_state(self, k: int) -> dict:
+        """Member k's stored transitions as tensors (a checkpoint is loaded weights-only), cursor, size, stream."""
+        size = self._size[k]
+        return {
+            "arrays": {"/".join(key): torch.from_numpy(a[k, :size].copy()) for key, a in self._arrays.items()},
+            "cursor": self._cursor[k], "size": size, "generator": self._generators[k].get_state(),
+        }
 
-    def load_state_dict(self, state: dict) -> None:
-        for key, tensor in self._tensors.items():
-            stored = state["arrays"]["/".join(key)]
-            tensor[: len(stored)] = torch.as_tensor(stored)
-        self._cursor, self._size = state["cursor"], state["size"]
+    def load_member_state(self, k: int, state: dict) -> None:
+        for key, array in self._arrays.items():
+            stored = state["arrays"]["/".join(key)].numpy()
+            array[k, : len(stored)] = stored
+        self._cursor[k], self._size[k] = state["cursor"], state["size"]
+        self._generators[k].set_state(state["generator"])
+
+
+# A member's replay stream starts from its seed plus this (its networks use the seed itself).
+REPLAY_SEED_OFFSET = 104_729
 
 
 # The prioritized sampler's trees of priorities (sums and minima over the leaves).
@@ -118,14 +150,17 @@ SEGMENT_TREES = ("_sum_tree", "_min_tree")
 
 
 class PrioritizedTransitionBuffer:
-    """TorchRL's ``TensorDictPrioritizedReplayBuffer`` behind :class:`TransitionBuffer`'s interface.
+    """TorchRL's ``TensorDictPrioritizedReplayBuffer`` behind :class:`TransitionBuffer`'s interface, for one member.
 
     The loss writes ``td_error`` into the sampled batch; :meth:`update_priority` passes
     it back to the sampler, and the batch's ``priority_weight`` reaches the loss as
-    importance weights.
+    importance weights. Solo runs only (population mode refuses prioritized replay):
+    batches are ``[1, batch_size]``, a population of one, and samples come from
+    torch's global random stream, as TorchRL's sampler draws them.
     """
 
     prioritized = True
+    members = 1
 
     def __init__(self, capacity: int, obs_size: int, alpha: float = 0.6, beta: float = 0.4):
         self.capacity = int(capacity)
@@ -136,7 +171,10 @@ class PrioritizedTransitionBuffer:
     def __len__(self) -> int:
         return len(self._buffer)
 
-    def add(self, obs, action, reward, next_obs, terminated, truncated) -> None:
+    def size(self, k: int) -> int:
+        return len(self._buffer)
+
+    def add(self, k: int, obs, action, reward, next_obs, terminated, truncated) -> None:
         flag = lambda value: torch.tensor([bool(value)])  # noqa: E731
         self._buffer.add(
             TensorDict(
@@ -158,11 +196,17 @@ class PrioritizedTransitionBuffer:
     def extend(self, batch: TensorDictBase) -> None:
         self._buffer.extend(batch.select(*[k for k in transition_layout(1)], strict=False))
 
-    def sample(self, batch_size: int) -> TensorDictBase:
-        return self._buffer.sample(batch_size)
+    def sample(self, batch_size: int, learning: list[bool] | None = None) -> TensorDictBase:
+        return self._buffer.sample(batch_size).unsqueeze(0)
 
     def update_priority(self, batch: TensorDictBase) -> None:
-        self._buffer.update_tensordict_priority(batch)
+        self._buffer.update_tensordict_priority(batch.squeeze(0))
+
+    def member_state(self, k: int) -> dict:
+        return self.state_dict()
+
+    def load_member_state(self, k: int, state: dict) -> None:
+        self.load_state_dict(state)
 
     def state_dict(self) -> dict:
         """TorchRL's buffer state, with the sampler's segment trees (compiled objects, which a
@@ -184,7 +228,12 @@ class PrioritizedTransitionBuffer:
         self._buffer.load_state_dict({**state, "_sampler": {**sampler, **trees}})
 
 
-def make_buffer(capacity: int, obs_size: int, prioritized: bool = False, alpha: float = 0.6, beta: float = 0.4):
+def make_buffer(
+    capacity: int, obs_size: int, seeds: list[int], prioritized: bool = False, alpha: float = 0.6, beta: float = 0.4
+):
+    """Uniform replay for each seed's member, or TorchRL's prioritized buffer for a solo run."""
     if prioritized:
+        if len(seeds) != 1:
+            raise ValueError(f"prioritized replay is for solo runs, got a population of {len(seeds)}")
         return PrioritizedTransitionBuffer(capacity, obs_size, alpha=alpha, beta=beta)
-    return TransitionBuffer(capacity, obs_size)
+    return TransitionBuffer(capacity, obs_size, seeds)

@@ -17,7 +17,8 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
 from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
-from torchrl_delight.study.envs import env_rng_state, make_gym_env, set_env_rng_state, shaped_reward
+from torchrl_delight.study.envs import shaped_reward
+from torchrl_delight.study.envs.slots import make_slots
 from torchrl_delight.study.replay import nested_tensordict
 
 # Seeds of the environments of one run: env i starts from seed + ENV_SEED_STRIDE * i.
@@ -54,16 +55,15 @@ class FastEpisodeCollector:
     ):
         self.deterministic = deterministic
         self.n_envs = n_envs
-        self.envs = [[make_gym_env(env_id) for _ in range(n_envs)] for _ in seeds]
+        self.envs = make_slots(env_id, len(seeds) * n_envs)  # member k's environment i is slot k * n_envs + i
         self.logits = logits
         self.reward_shaping = reward_shaping
         self._reset_seeds = [[seed + ENV_SEED_STRIDE * i for i in range(n_envs)] for seed in seeds]
         self._action_rngs = [np.random.default_rng(seed) for seed in seeds]
         self._episodes_started = [0] * len(seeds)
-        max_steps = self.envs[0][0].spec.max_episode_steps or 100_000
-        obs_size = int(np.prod(self.envs[0][0].observation_space.shape))
+        max_steps = self.envs.max_episode_steps or 100_000
         shape = (len(seeds), n_envs, max_steps)
-        self._obs = np.zeros((*shape[:2], max_steps + 1, obs_size), dtype=np.float32)
+        self._obs = np.zeros((*shape[:2], max_steps + 1, self.envs.observation_size), dtype=np.float32)
         self._action = np.zeros(shape, dtype=np.int64)
         self._reward = np.zeros(shape, dtype=np.float32)
         self._true_reward = np.zeros(shape, dtype=np.float32)
@@ -72,41 +72,40 @@ class FastEpisodeCollector:
 
     @property
     def members(self) -> int:
-        return len(self.envs)
+        return len(self._reset_seeds)
 
     def collect(self, counts: list[int]) -> tuple[TensorDictBase, list[list[EpisodeStats]]]:
         """``counts[k]`` episodes of member ``k`` (0: it sits this batch out), and each member's episode stats."""
         counts = [_episode_count(n, self.n_envs, allow_zero=True) for n in counts]
         if len(counts) != self.members:
             raise ValueError(f"counts must give one number per member ({self.members}), got {len(counts)}")
+        n_envs = self.n_envs
         for k, n in enumerate(counts):
             first = self._episodes_started[k] == 0 and n > 0
-            for i, env in enumerate(self.envs[k][:n]):
-                self._obs[k, i, 0] = env.reset(seed=self._reset_seeds[k][i] if first else None)[0]
+            for i in range(n):
+                self._obs[k, i, 0] = self.envs.reset(k * n_envs + i, seed=self._reset_seeds[k][i] if first else None)
             if first:  # the environments this batch leaves idle are seeded too, for the batches after it
-                for env, seed in zip(self.envs[k][n:], self._reset_seeds[k][n:]):
-                    env.reset(seed=seed)
-        lengths = np.zeros((self.members, self.n_envs), dtype=np.int64)
+                for i in range(n, n_envs):
+                    self.envs.reset(k * n_envs + i, seed=self._reset_seeds[k][i])
+        lengths = np.zeros((self.members, n_envs), dtype=np.int64)
         # The live episodes, as (member, environment) index arrays, in member then environment order.
         live_k = np.array([k for k, n in enumerate(counts) for _ in range(n)], dtype=np.int64)
         live_i = np.array([i for n in counts for i in range(n)], dtype=np.int64)
-        members, slots = np.arange(self.members)[:, None], np.arange(self.n_envs)[None, :]
+        members, slots = np.arange(self.members)[:, None], np.arange(n_envs)[None, :]
         shaping = self.reward_shaping
         while len(live_k):
             current = torch.from_numpy(self._obs[members, slots, lengths])
-            actions = self._actions(current, live_k, live_i).tolist()
-            going_on = []
-            for j, (k, i) in enumerate(zip(live_k.tolist(), live_i.tolist())):
-                t = lengths[k, i]
-                obs, reward, terminated, truncated, _ = self.envs[k][i].step(actions[j])
-                self._obs[k, i, t + 1] = obs
-                self._action[k, i, t] = actions[j]
-                self._true_reward[k, i, t] = reward
-                self._reward[k, i, t] = reward if shaping == "none" else shaped_reward(shaping, reward, obs, terminated)
-                self._terminated[k, i, t] = terminated
-                self._truncated[k, i, t] = truncated
-                lengths[k, i] = t + 1
-                going_on.append(not (terminated or truncated))
+            actions = self._actions(current, live_k, live_i)
+            obs, reward, terminated, truncated = self.envs.step(live_k * n_envs + live_i, actions)
+            t = lengths[live_k, live_i]
+            self._obs[live_k, live_i, t + 1] = obs
+            self._action[live_k, live_i, t] = actions
+            self._true_reward[live_k, live_i, t] = reward
+            self._reward[live_k, live_i, t] = reward if shaping == "none" else shaped_reward(shaping, reward, obs, terminated)
+            self._terminated[live_k, live_i, t] = terminated
+            self._truncated[live_k, live_i, t] = truncated
+            lengths[live_k, live_i] = t + 1
+            going_on = ~(terminated | truncated)
             live_k, live_i = live_k[going_on], live_i[going_on]
         batch = self._as_tensordict(counts, lengths)
         stats = [
@@ -181,23 +180,21 @@ class FastEpisodeCollector:
         )
 
     def member_state(self, k: int) -> dict:
+        slots = range(k * self.n_envs, (k + 1) * self.n_envs)
         return {
             "episodes_started": self._episodes_started[k],
-            "env_rng": [env_rng_state(e) for e in self.envs[k]],
+            "env_rng": [self.envs.rng_state(slot) for slot in slots],
             "action_rng": self._action_rngs[k].bit_generator.state,
         }
 
     def load_member_state(self, k: int, state: dict) -> None:
         self._episodes_started[k] = state["episodes_started"]
-        for env, rng in zip(self.envs[k], state["env_rng"]):
-            env.reset(seed=0)  # creates the RNG, then it is overwritten
-            set_env_rng_state(env, rng)
+        for slot, rng in zip(range(k * self.n_envs, (k + 1) * self.n_envs), state["env_rng"]):
+            self.envs.set_rng_state(slot, rng)
         self._action_rngs[k].bit_generator.state = state["action_rng"]
 
     def close(self) -> None:
-        for envs in self.envs:
-            for env in envs:
-                env.close()
+        self.envs.close()
 
 
 def _episode_count(n_episodes: int | None, most: int, allow_zero: bool = False) -> int:

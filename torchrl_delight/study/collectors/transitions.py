@@ -1,4 +1,8 @@
-"""Transition-by-transition collection for the DQN loop: epsilon-greedy acting into a replay buffer."""
+"""Transition-by-transition collection for the DQN loop: epsilon-greedy acting into replay buffers.
+
+A population's members act and step side by side, one transition each per call; a
+solo run is a population of one.
+"""
 
 from __future__ import annotations
 
@@ -16,27 +20,48 @@ from torchrl_delight.study.envs import env_rng_state, make_gym_env, set_env_rng_
 
 
 class EpsilonGreedy:
-    """``argmax_a Q(s, a)``, or a uniform random action with probability ``epsilon``.
+    """Each member's ``argmax_a Q_k(s, a)``, or a uniform random action with probability ``epsilon[k]``.
 
-    Draws from Python's ``random`` (seeded by the run, saved in checkpoints): a
-    draw there costs a tenth of a torch one. Set ``epsilon`` from the schedule
-    before each episode.
+    ``q_values`` maps ``[K, obs]`` to ``[K, actions]`` (a
+    :class:`~torchrl_delight.study.modules.StackedMLP`); it is called once per call,
+    and only when some member exploits. Member k draws from its own Python ``random``
+    stream (seeded by its seed, saved in its checkpoint): a draw there costs a tenth
+    of a torch one. Set ``epsilon[k]`` from the schedule before each of k's episodes.
     """
 
-    def __init__(self, q_values: nn.Module, n_actions: int, epsilon: float = 1.0):
+    def __init__(self, q_values: nn.Module, n_actions: int, seeds: list[int] = (0,)):
         self.q_values = q_values
         self.n_actions = n_actions
-        self.epsilon = epsilon
+        self.epsilon = [1.0] * len(seeds)
+        self._rngs = [random.Random(int(seed)) for seed in seeds]
 
-    def __call__(self, observation: torch.Tensor) -> int:
-        if random.random() < self.epsilon:
-            return random.randrange(self.n_actions)
-        with torch.no_grad():
-            return int(self.q_values(observation).argmax())
+    def __call__(self, observation: torch.Tensor, active: list[bool] | None = None) -> list[int | None]:
+        """Actions for ``[K, obs]`` observations; None for the members not ``active``."""
+        actions: list[int | None] = [None] * len(self._rngs)
+        greedy = []
+        for k, rng in enumerate(self._rngs):
+            if active is not None and not active[k]:
+                continue
+            if rng.random() < self.epsilon[k]:
+                actions[k] = rng.randrange(self.n_actions)
+            else:
+                greedy.append(k)
+        if greedy:
+            with torch.no_grad():
+                best = self.q_values(observation).argmax(-1).tolist()
+            for k in greedy:
+                actions[k] = best[k]
+        return actions
+
+    def member_state(self, k: int) -> dict:
+        return {"rng": self._rngs[k].getstate()}
+
+    def load_member_state(self, k: int, state: dict) -> None:
+        self._rngs[k].setstate(state["rng"])
 
 
 class EpsilonGreedyModule(TensorDictModuleBase):
-    """:class:`EpsilonGreedy` as a TensorDict policy, for TorchRL's ``Collector``."""
+    """A one-member :class:`EpsilonGreedy` as a TensorDict policy, for TorchRL's ``Collector``."""
 
     def __init__(self, policy: EpsilonGreedy):
         super().__init__()
@@ -46,57 +71,83 @@ class EpsilonGreedyModule(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         observation = tensordict.get("observation")
         if observation.ndim == 1:
-            action = torch.tensor(self.policy(observation))
+            action = torch.tensor(self.policy(observation.unsqueeze(0))[0])
         else:
-            action = torch.tensor([self.policy(row) for row in observation])
+            action = torch.tensor([self.policy(row.unsqueeze(0))[0] for row in observation])
         tensordict.set("action", action)
         return tensordict
 
 
 class FastTransitionRunner:
-    """Steps one Gymnasium environment through an episode, writing each transition to a buffer."""
+    """Steps each member's Gymnasium environment one transition per call, writing to the member's replay.
 
-    def __init__(self, env_id: str, reward_shaping: str = "none", seed: int = 0):
-        self.env = make_gym_env(env_id)
+    Member k's environment starts from ``reset(seed=seeds[k])`` and then continues its
+    own random stream, so its episodes do not depend on its neighbours.
+    """
+
+    def __init__(self, env_id: str, reward_shaping: str = "none", seeds: list[int] = (0,)):
+        self.envs = [make_gym_env(env_id) for _ in seeds]
         self.reward_shaping = reward_shaping
-        self._seed = seed
-        self._episodes_started = 0
+        self._seeds = [int(seed) for seed in seeds]
+        self._episodes_started = [0] * len(seeds)
+        self._in_episode = [False] * len(seeds)
+        self._returns = [[0.0, 0.0, 0] for _ in seeds]  # true return, shaped return, length so far
+        obs_size = int(np.prod(self.envs[0].observation_space.shape))
+        self._obs = np.zeros((len(seeds), obs_size), dtype=np.float32)
 
-    def run_episode(self, policy: EpsilonGreedy, buffer, after_step) -> EpisodeStats:
-        obs, _ = self.env.reset(seed=self._seed if self._episodes_started == 0 else None)
-        obs = obs.astype(np.float32, copy=False)
-        self._episodes_started += 1
+    @property
+    def members(self) -> int:
+        return len(self.envs)
+
+    def step(self, policy: EpsilonGreedy, replay, active: list[bool]) -> list[EpisodeStats | None]:
+        """One transition for every active member; returns the stats of the episodes that ended."""
+        for k, env in enumerate(self.envs):
+            if active[k] and not self._in_episode[k]:
+                first = self._episodes_started[k] == 0
+                self._obs[k] = env.reset(seed=self._seeds[k] if first else None)[0]
+                self._episodes_started[k] += 1
+                self._in_episode[k] = True
+                self._returns[k] = [0.0, 0.0, 0]
+        actions = policy(torch.from_numpy(self._obs), active)
         shaping = self.reward_shaping
-        true_return = shaped_return = 0.0
-        length = 0
-        while True:
-            action = policy(torch.from_numpy(obs))
-            next_obs, reward, terminated, truncated, _ = self.env.step(action)
+        ended: list[EpisodeStats | None] = [None] * len(self.envs)
+        for k, env in enumerate(self.envs):
+            if not active[k]:
+                continue
+            next_obs, reward, terminated, truncated, _ = env.step(actions[k])
             next_obs = next_obs.astype(np.float32, copy=False)
             learned = reward if shaping == "none" else float(shaped_reward(shaping, reward, next_obs, terminated))
-            buffer.add(obs, action, learned, next_obs, terminated, truncated)
-            true_return += float(reward)
-            shaped_return += learned
-            length += 1
-            after_step()
+            replay.add(k, self._obs[k], actions[k], learned, next_obs, terminated, truncated)
+            sums = self._returns[k]
+            sums[0] += float(reward)
+            sums[1] += learned
+            sums[2] += 1
             if terminated or truncated:
-                return EpisodeStats(true_return, shaped_return, length)
-            obs = next_obs
+                ended[k] = EpisodeStats(*sums)
+                self._in_episode[k] = False
+            else:
+                self._obs[k] = next_obs
+        return ended
 
-    def state_dict(self) -> dict:
-        return {"episodes_started": self._episodes_started, "env_rng": env_rng_state(self.env)}
+    def member_state(self, k: int) -> dict:
+        """Taken between member k's episodes (its checkpoints are written there)."""
+        return {"episodes_started": self._episodes_started[k], "env_rng": env_rng_state(self.envs[k])}
 
-    def load_state_dict(self, state: dict) -> None:
-        self._episodes_started = state["episodes_started"]
-        self.env.reset(seed=0)
-        set_env_rng_state(self.env, state["env_rng"])
+    def load_member_state(self, k: int, state: dict) -> None:
+        self._episodes_started[k] = state["episodes_started"]
+        self._in_episode[k] = False
+        self.envs[k].reset(seed=0)  # creates the RNG, then it is overwritten
+        set_env_rng_state(self.envs[k], state["env_rng"])
 
     def close(self) -> None:
-        self.env.close()
+        for env in self.envs:
+            env.close()
 
 
 class TorchRLTransitionRunner:
-    """TorchRL's ``Collector`` (one frame per batch) feeding the buffer, episode by episode."""
+    """TorchRL's ``Collector`` (one frame per batch) feeding a solo run's replay, a transition per call."""
+
+    members = 1
 
     def __init__(self, env_id: str, policy: EpsilonGreedy, reward_shaping: str = "none", seed: int = 0):
         self._collector = Collector(
@@ -107,24 +158,24 @@ class TorchRLTransitionRunner:
             auto_register_policy_transforms=False,
         )
         self._frames = iter(self._collector)
+        self._returns = [0.0, 0.0, 0]
 
-    def run_episode(self, policy: EpsilonGreedy, buffer, after_step) -> EpisodeStats:
-        true_return = shaped_return = 0.0
-        length = 0
-        while True:
-            frame = next(self._frames)
-            buffer.extend(frame)
-            true_return += float(frame["next", "true_reward"].sum())
-            shaped_return += float(frame["next", "reward"].sum())
-            length += 1
-            after_step()
-            if bool(frame["next", "done"].any()):
-                return EpisodeStats(true_return, shaped_return, length)
+    def step(self, policy: EpsilonGreedy, replay, active: list[bool]) -> list[EpisodeStats | None]:
+        frame = next(self._frames)
+        replay.extend(frame)
+        sums = self._returns
+        sums[0] += float(frame["next", "true_reward"].sum())
+        sums[1] += float(frame["next", "reward"].sum())
+        sums[2] += 1
+        if not bool(frame["next", "done"].any()):
+            return [None]
+        self._returns = [0.0, 0.0, 0]
+        return [EpisodeStats(*sums)]
 
-    def state_dict(self) -> dict:
+    def member_state(self, k: int) -> dict:
         return {}
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_member_state(self, k: int, state: dict) -> None:
         """TorchRL's collector keeps its own environment state; a resumed run restarts it."""
 
     def close(self) -> None:

@@ -1,4 +1,5 @@
-"""DQN with or without the delight gate (the study's Delightful DQN and its vanilla twin)."""
+"""DQN with or without the delight gate (the study's Delightful DQN and its vanilla twin),
+for a population of runs trained side by side; a solo run is a population of one."""
 
 from __future__ import annotations
 
@@ -6,14 +7,14 @@ from pathlib import Path
 
 import torch
 from omegaconf import DictConfig
-from torchrl.objectives import HardUpdate
 
 from torchrl_delight.study.collectors import EpsilonGreedy, FastTransitionRunner, TorchRLTransitionRunner
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import make_q_network, q_module
 from torchrl_delight.study.replay import make_buffer
 from torchrl_delight.study.trainers.losses import make_dqn_loss
-from torchrl_delight.study.trainers.optim import clear_grads, make_adam
+from torchrl_delight.study.trainers.members import MemberState
+from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads
 from torchrl_delight.study.trainers.runbook import RunBook, columns_for
 from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
 
@@ -25,92 +26,127 @@ def epsilon_at(schedule: DictConfig, episode: int) -> float:
     return max(schedule.end, schedule.start * schedule.decay**episode)
 
 
-def make_runner(cfg: DictConfig, policy: EpsilonGreedy):
-    if cfg.collector == "torchrl":
+def make_runner(cfgs: list[DictConfig], policy: EpsilonGreedy):
+    first = cfgs[0]
+    if first.collector == "torchrl":
+        (cfg,) = cfgs  # solo runs only (checked with the config)
         return TorchRLTransitionRunner(cfg.env.id, policy, cfg.env.reward_shaping, cfg.seed)
-    return FastTransitionRunner(cfg.env.id, cfg.env.reward_shaping, cfg.seed)
+    return FastTransitionRunner(first.env.id, first.env.reward_shaping, [cfg.seed for cfg in cfgs])
+
+
+def copy_target(loss, k: int) -> None:
+    """Member k's hard target update: its slice of every target parameter becomes its online one."""
+    online = loss.value_network_params.flatten_keys()
+    target = loss.target_value_network_params.flatten_keys()
+    with torch.no_grad():
+        for key, value in online.items():
+            target.get(key).data[k].copy_(value.data[k])
+
+
+def gradient_step(loss, optimizer, batch, learning: list[bool]):
+    """One gradient step for every learning member on its own ``batch[k]``; returns the loss's output."""
+    out = loss(batch)
+    per_member = out.get("loss")
+    clear_grads(optimizer)
+    (per_member.sum() if all(learning) else per_member[torch.tensor(learning)].sum()).backward()
+    optimizer.step(learning)
+    return out
 
 
 class Learner:
-    """One gradient step per env step once the buffer holds ``learning_starts`` transitions.
+    """One gradient step per env step for each member whose replay holds ``learning_starts`` transitions.
 
-    The loss is logged from every update; the gate diagnostics from one update in
-    ``diagnostics_every`` (the first of each episode included), which is how often
-    the loss computes them.
+    All learning members step in one loss call on a ``[K, batch]`` batch; each
+    member's loss is its own batch's, and a member that does not learn this step
+    is left as it was. A member's loss is logged from each of its updates, its gate
+    diagnostics from one update in ``diagnostics_every`` (the first of each of its
+    episodes included), which is how often the loss computes them.
     """
 
-    def __init__(self, loss, optimizer, buffer, batch_size: int, learning_starts: int, diagnostics_every: int = 1):
-        self.loss, self.optimizer, self.buffer = loss, optimizer, buffer
+    def __init__(self, loss, optimizer, replay, batch_size: int, learning_starts: int, diagnostics_every: int = 1):
+        self.loss, self.optimizer, self.replay = loss, optimizer, replay
         self.batch_size, self.learning_starts = batch_size, learning_starts
         self.diagnostics_every = diagnostics_every
-        self.reset_episode()
+        members = replay.members
+        self._losses: list[list[float]] = [[] for _ in range(members)]  # this episode's, per member
+        self._diagnostic_sums: list[list[float] | None] = [None] * members
+        self._diagnosed = [0] * members
 
-    @property
-    def updates(self) -> int:
-        return len(self._losses)
+    def reset_episode(self, k: int) -> None:
+        self._losses[k], self._diagnostic_sums[k], self._diagnosed[k] = [], None, 0
 
-    def reset_episode(self) -> None:
-        self._losses, self._diagnostic_sums, self._diagnosed = [], None, 0
-
-    def step(self) -> None:
-        if len(self.buffer) < self.learning_starts:
+    def step(self, stepped: list[bool]) -> None:
+        learning = [s and self.replay.size(k) >= self.learning_starts for k, s in enumerate(stepped)]
+        if not any(learning):
             return
-        batch = self.buffer.sample(self.batch_size)
-        diagnose = self.updates % self.diagnostics_every == 0
-        if diagnose != self.loss.diagnostics:  # nn.Module's __setattr__ is slow enough to matter here
-            self.loss.diagnostics = diagnose
-        out = self.loss(batch)
-        loss = out.get("loss")
-        clear_grads(self.optimizer)
-        loss.backward()
-        self.optimizer.step()
-        self.buffer.update_priority(batch)
-        self._losses.append(loss.detach())
-        if diagnose:
-            values = torch.stack([out.get(key) for key in self.loss.diagnostic_keys])  # one stack: all scalars
-            self._diagnostic_sums = values if self._diagnostic_sums is None else self._diagnostic_sums + values
-            self._diagnosed += 1
+        diagnosing = [on and len(self._losses[k]) % self.diagnostics_every == 0 for k, on in enumerate(learning)]
+        if any(diagnosing) != self.loss.diagnostics:  # nn.Module's __setattr__ is slow enough to matter here
+            self.loss.diagnostics = any(diagnosing)
+        batch = self.replay.sample(self.batch_size, learning)
+        out = gradient_step(self.loss, self.optimizer, batch, learning)
+        self.replay.update_priority(batch)
+        losses = out.get("loss").detach().tolist()
+        if any(diagnosing):
+            columns = torch.stack([out.get(key) for key in self.loss.diagnostic_keys], -1).tolist()  # [K][keys]
+        for k, on in enumerate(learning):
+            if not on:
+                continue
+            self._losses[k].append(losses[k])
+            if diagnosing[k]:
+                sums = self._diagnostic_sums[k]
+                self._diagnostic_sums[k] = columns[k] if sums is None else [a + b for a, b in zip(sums, columns[k])]
+                self._diagnosed[k] += 1
 
-    def episode_means(self) -> dict:
-        if not self.updates:
+    def episode_means(self, k: int) -> dict:
+        losses = self._losses[k]
+        if not losses:
             return {"updates": 0}  # before learning starts: the loss columns stay empty (nan)
-        means = (self._diagnostic_sums / self._diagnosed).tolist()
-        return {
-            "loss": torch.stack(self._losses).mean().item(),
-            **dict(zip(self.loss.diagnostic_keys, means)),
-            "updates": self.updates,
-        }
+        means = [value / self._diagnosed[k] for value in self._diagnostic_sums[k]]
+        return {"loss": sum(losses) / len(losses), **dict(zip(self.loss.diagnostic_keys, means)), "updates": len(losses)}
 
 
-def train_dqn(cfg: DictConfig, run_dir: Path, tensorboard=None) -> dict:
-    seed_everything(cfg.seed, cfg.threads)
-    task = describe(cfg.env.id)
-    method = cfg.method
-    q_network = make_q_network(task["observation_size"], task["n_actions"], cfg.env.hidden)
-    loss = make_dqn_loss(cfg, q_network)
-    optimizer = make_adam([(loss.parameters(), cfg.env.lr_policy)], fused=cfg.optim.fused)
-    copy_target = HardUpdate(loss, value_network_update_interval=0)  # interval 0: copies on every step() call
-    buffer = make_buffer(
-        cfg.buffer.size, task["observation_size"], cfg.buffer.prioritized, cfg.buffer.alpha, cfg.buffer.beta
+def train_dqn(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -> list[dict]:
+    first = cfgs[0]
+    seed_everything(first.seed, first.threads)
+    task, method = describe(first.env.id), first.method
+    seeds = [cfg.seed for cfg in cfgs]
+    q_network = make_q_network(task["observation_size"], task["n_actions"], first.env.hidden, seeds)
+    loss = make_dqn_loss(cfgs, q_network)
+    optimizer = MemberAdam([(loss.parameters(), first.env.lr_policy)], len(cfgs), fused=first.optim.fused)
+    replay = make_buffer(
+        first.buffer.size, task["observation_size"], seeds, first.buffer.prioritized, first.buffer.alpha, first.buffer.beta
     )
-    policy = EpsilonGreedy(q_module(q_network), task["n_actions"])
-    runner = make_runner(cfg, policy)
-    learner = Learner(
-        loss, optimizer, buffer, cfg.buffer.batch_size, method.learning_starts, method.diagnostics_every
-    )
-    parts = {"loss": loss, "optimizer": optimizer, "buffer": buffer, "runner": runner}
-    book = RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), parts)
-    book.open(tensorboard)  # restores the parts from the checkpoint when resuming
+    policy = EpsilonGreedy(q_module(q_network), task["n_actions"], seeds)
+    runner = make_runner(cfgs, policy)
+    learner = Learner(loss, optimizer, replay, first.buffer.batch_size, method.learning_starts, method.diagnostics_every)
+    tensors = [*loss.value_network_params.values(True, True), *loss.target_value_network_params.values(True, True)]
+    books = [
+        RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS),
+                {"member": MemberState(k, tensors, optimizer, runner=runner, replay=replay, policy=policy)})
+        for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
+    ]
+    for k, book in enumerate(books):  # restores each member from its checkpoint when resuming
+        book.open(tensorboards[k] if tensorboards else None, progress=k == 0)
+    for k, book in enumerate(books):
+        policy.epsilon[k] = epsilon_at(method.epsilon, book.episode)
 
     with fewer_gc_pauses():
-        while not book.done:
-            policy.epsilon = epsilon_at(method.epsilon, book.episode)
-            learner.reset_episode()
-            stats = runner.run_episode(policy, buffer, learner.step)
-            previous = book.episode
-            book.log_episode(stats, {**learner.episode_means(), "epsilon": policy.epsilon})
-            if book.episode % method.target_update_episodes == 0:
-                copy_target.step()
-            book.save_if_due(previous)
+        while not all(book.done for book in books):
+            stepping = [not book.done for book in books]
+            ended = runner.step(policy, replay, stepping)
+            learner.step(stepping)
+            for k, (book, stats) in enumerate(zip(books, ended)):
+                if stats is None:
+                    continue
+                previous = book.episode
+                book.log_episode(stats, {**learner.episode_means(k), "epsilon": policy.epsilon[k]})
+                learner.reset_episode(k)
+                policy.epsilon[k] = epsilon_at(method.epsilon, book.episode)
+                if book.episode % method.target_update_episodes == 0:
+                    copy_target(loss, k)
+                book.save_if_due(previous)
     runner.close()
-    return book.finish()
+    return [book.finish() for book in books]
+
+
+__all__ = ["train_dqn"]

@@ -31,18 +31,20 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
     return loss
 
 
-def make_dqn_loss(cfg: DictConfig, q_network) -> DelightDQNLoss:
-    method = cfg.method
+def make_dqn_loss(cfgs: list[DictConfig], q_network) -> DelightDQNLoss:
+    """One loss for a population's members (a batch's first dimension): each its own eta and threshold."""
+    method = cfgs[0].method
     loss = DelightDQNLoss(
         q_network,
-        eta=cfg.eta,
+        eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
         gate=method.gate,
-        threshold=method.threshold,
+        threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
         double_dqn=method.double_dqn,
         delay_value=True,
         loss_function=method.loss_function,
         action_space="categorical",
+        group_dims=1,
     )
-    loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.env.gamma)
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=cfgs[0].env.gamma)
     loss.loss_mask_key = None  # replay batches are single transitions: nothing is padded
     return loss

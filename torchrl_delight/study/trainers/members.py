@@ -6,26 +6,30 @@ import torch
 
 
 class MemberState:
-    """Member ``k``'s slices of the stacked parameters, its optimizer state and its collector's state.
+    """Member ``k``'s slices of the stacked tensors, its optimizer state and its parts' states.
 
     A :class:`~torchrl_delight.study.trainers.runbook.RunBook` part: ``state_dict`` is
     what member k's checkpoint holds (tensors and plain containers), and
     ``load_state_dict`` writes it back into the population's tensors in place.
+    ``tensors`` are ``[K, ...]`` tensors (parameters, target copies); ``parts`` are
+    objects with ``member_state(k)`` and ``load_member_state(k, state)`` (the collector,
+    a replay buffer, a policy's random streams), saved by name.
     """
 
-    def __init__(self, k: int, params: list[torch.Tensor], optimizer, collector):
-        self.k, self.params, self.optimizer, self.collector = k, params, optimizer, collector
+    def __init__(self, k: int, tensors: list[torch.Tensor], optimizer, **parts):
+        self.k, self.tensors, self.optimizer, self.parts = k, tensors, optimizer, parts
 
     def state_dict(self) -> dict:
         return {
-            "params": [p.detach()[self.k].clone() for p in self.params],
+            "params": [t.detach()[self.k].clone() for t in self.tensors],
             "optimizer": self.optimizer.member_state(self.k),
-            "collector": self.collector.member_state(self.k),
+            **{name: part.member_state(self.k) for name, part in self.parts.items()},
         }
 
     def load_state_dict(self, state: dict) -> None:
         with torch.no_grad():
-            for param, value in zip(self.params, state["params"]):
-                param[self.k].copy_(value)
+            for tensor, value in zip(self.tensors, state["params"]):
+                tensor[self.k].copy_(value)
         self.optimizer.load_member_state(self.k, state["optimizer"])
-        self.collector.load_member_state(self.k, state["collector"])
+        for name, part in self.parts.items():
+            part.load_member_state(self.k, state[name])

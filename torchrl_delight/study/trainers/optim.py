@@ -169,7 +169,9 @@ class MemberAdam:
     it is told are active, so a member that sits a batch out (finished, or resumed
     from an earlier checkpoint than its neighbours) is left exactly as it was. A
     member's step is Adam's on its own slices (``torch.optim.adam.adam``, fused when
-    ``fused``), the same arithmetic as a solo run's optimizer.
+    ``fused``), the same elementwise arithmetic as a solo run's optimizer; when every
+    member steps and all have taken the same number of steps (the usual case), one
+    call updates the whole stacked tensors.
 
     Args:
         groups: ``(parameters, learning rate)`` pairs, as for :func:`make_adam`.
@@ -182,14 +184,13 @@ class MemberAdam:
         self.members, self.fused, self.betas, self.eps = members, fused, betas, eps
         self.exp_avg = {}
         self.exp_avg_sq = {}
-        self.steps = {}
+        self.counts = [0] * members  # steps taken, per member
         for params, _ in self.groups:
             for param in params:
                 if param.shape[0] != members:
                     raise ValueError(f"every parameter must lead with the {members} members, got shape {tuple(param.shape)}")
                 self.exp_avg[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
                 self.exp_avg_sq[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
-                self.steps[param] = [torch.zeros((), dtype=torch.float32) for _ in range(members)]
 
     @property
     def param_groups(self) -> list[dict]:
@@ -203,31 +204,38 @@ class MemberAdam:
         members = [k for k in range(self.members) if active is None or active[k]]
         if not members:
             return
+        counts = self.counts
+        whole = len(members) == self.members and min(counts) == max(counts)
         for params, lr in self.groups:
-            lists = [[], [], [], [], []]
-            for param in params:
-                for k in members:
-                    for out, tensor in zip(lists, (param, param.grad, self.exp_avg[param], self.exp_avg_sq[param])):
-                        out.append(tensor[k])
-                    lists[4].append(self.steps[param][k])
+            if whole:  # one slice: all of it
+                tensors = [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], counts[0]) for p in params]
+            else:
+                tensors = [
+                    (p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], counts[k]) for p in params for k in members
+                ]
+            param, grad, exp_avg, exp_avg_sq, count = zip(*tensors)
+            # Adam reads the step count from a tensor and increments it; the counts are kept in self.counts.
+            steps = [torch.tensor(float(c)) for c in count]
             _adam_module.adam(
-                lists[0], lists[1], lists[2], lists[3], [], lists[4],
+                list(param), list(grad), list(exp_avg), list(exp_avg_sq), [], steps,
                 foreach=False, fused=self.fused or None, amsgrad=False, beta1=self.betas[0], beta2=self.betas[1],
                 lr=lr, weight_decay=0.0, eps=self.eps, maximize=False,
             )
+        for k in members:
+            counts[k] += 1
 
     def member_state(self, k: int) -> dict:
-        """Member k's moments and step counts, as tensors (checkpointed with its run)."""
+        """Member k's moments and step count, as tensors (checkpointed with its run)."""
         params = [p for group, _ in self.groups for p in group]
         return {
             "exp_avg": [self.exp_avg[p][k].clone() for p in params],
             "exp_avg_sq": [self.exp_avg_sq[p][k].clone() for p in params],
-            "step": [self.steps[p][k].clone() for p in params],
+            "step": torch.tensor(self.counts[k]),
         }
 
     def load_member_state(self, k: int, state: dict) -> None:
         params = [p for group, _ in self.groups for p in group]
-        for p, exp_avg, exp_avg_sq, step in zip(params, state["exp_avg"], state["exp_avg_sq"], state["step"]):
+        for p, exp_avg, exp_avg_sq in zip(params, state["exp_avg"], state["exp_avg_sq"]):
             self.exp_avg[p][k].copy_(exp_avg)
             self.exp_avg_sq[p][k].copy_(exp_avg_sq)
-            self.steps[p][k].copy_(step)
+        self.counts[k] = int(state["step"])

@@ -52,7 +52,7 @@ def train_pg(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) ->
     collector = make_collector(cfgs, actor)
     params = [*actor.parameters(), *critic.parameters()]
     books = [
-        RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), {"member": MemberState(k, params, optimizer, collector)})
+        RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), {"member": MemberState(k, params, optimizer, collector=collector)})
         for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
     ]
     for k, book in enumerate(books):  # restores each member from its checkpoint when resuming

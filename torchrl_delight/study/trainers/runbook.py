@@ -53,9 +53,9 @@ class RunBook:
         )
         self._started = time.perf_counter()
 
-    @property
-    def total_episodes(self) -> int:
-        return int(self.cfg.episodes if self.cfg.episodes is not None else self.cfg.env.episodes)
+    def __post_init__(self) -> None:
+        # Read once: a population's loop asks every member whether it is done on every step.
+        self.total_episodes = int(self.cfg.episodes if self.cfg.episodes is not None else self.cfg.env.episodes)
 
     @property
     def done(self) -> bool:
