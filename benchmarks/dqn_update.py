@@ -4,10 +4,11 @@
 
 The same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it), TorchRL's
 ``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
-``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam, and
-``DelightDQNLoss`` without diagnostics with torch's fused Adam and with ``LeanAdam``
-(train.py's update). Alternated, the order flipped every round, 7 rounds of 500 updates; prints medians in
-microseconds and ratios to the first.
+``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam,
+``DelightDQNLoss`` without diagnostics with torch's fused Adam, and train.py's update
+(stacked Q-network, ``group_dims=1``, ``MemberAdam``) for a population of 1 and of 8
+(whose row is per member). Alternated, the order flipped every round, 7 rounds of 500
+updates; prints medians in microseconds and ratios to the first.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from torchrl.modules import QValueActor  # noqa: E402
 from torchrl.objectives import DQNLoss  # noqa: E402
 
 from torchrl_delight import DelightDQNLoss  # noqa: E402
-from torchrl_delight.study.trainers.optim import LeanAdam  # noqa: E402
+from torchrl_delight.study.modules import make_q_network  # noqa: E402
+from torchrl_delight.study.trainers.dqn import gradient_step  # noqa: E402
+from torchrl_delight.study.trainers.optim import MemberAdam  # noqa: E402
 
 BATCH, HIDDEN, GAMMA = 64, 128, 0.99
 
@@ -75,6 +78,19 @@ def torchrl_step(loss_class, optimizer_class=torch.optim.Adam, **kwargs):
     return step
 
 
+def population_step(members: int):
+    """train.py's update of ``members`` runs at once (a solo run is a population of one)."""
+    loss = DelightDQNLoss(make_q_network(4, 2, HIDDEN, list(range(members))), double_dqn=True, delay_value=True,
+                          action_space="categorical", diagnostics=False, group_dims=1,
+                          eta=torch.ones(members), threshold=torch.zeros(members))
+    loss.make_value_estimator(gamma=GAMMA)
+    loss.loss_mask_key = None
+    optimizer = MemberAdam([(loss.parameters(), 1e-3)], members)
+    data = torch.stack([batch() for _ in range(members)])
+    learning = [True] * members
+    return lambda: gradient_step(loss, optimizer, data, learning)
+
+
 def plain_step(optimizer_class=torch.optim.Adam):
     q = net()
     target = copy.deepcopy(q)
@@ -108,7 +124,8 @@ def main() -> None:
         "DelightDQNLoss": torchrl_step(DelightDQNLoss),
         "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
         "  no diagnostics, fused Adam": torchrl_step(DelightDQNLoss, fused_adam, diagnostics=False),
-        "  no diagnostics, LeanAdam": torchrl_step(DelightDQNLoss, LeanAdam, diagnostics=False),  # train.py's update
+        "train.py's update (1 member)": population_step(1),
+        "train.py's update (8 members)": population_step(8),
     }
     samples = {name: [] for name in steps}
     for round_index in range(7):
@@ -121,6 +138,7 @@ def main() -> None:
                 step()
             samples[name].append((time.perf_counter() - start) / 500 * 1e6)
     base = statistics.median(samples["plain torch"])
+    samples["train.py's update (8 members)"] = [v / 8 for v in samples["train.py's update (8 members)"]]  # per member
     for name, values in samples.items():
         median = statistics.median(values)
         print(f"{name:28s} {median:7.0f} us/update   x{median / base:.2f} of plain torch")

@@ -28,6 +28,7 @@ from throughput import pipeline  # noqa: E402
 from torchrl_delight.objectives import dqn, reinforce  # noqa: E402
 from torchrl_delight.study import collectors, replay, runlog  # noqa: E402
 from torchrl_delight.study.collectors import episodes  # noqa: E402
+from torchrl_delight.study.envs import slots  # noqa: E402
 from torchrl_delight.study.trainers import optim  # noqa: E402
 
 SPENT: dict[str, float] = defaultdict(float)
@@ -36,7 +37,7 @@ SPENT: dict[str, float] = defaultdict(float)
 def timed(owner, name: str, label: str):
     original = getattr(owner, name)
 
-    @functools.wraps(original)  # keeps marks such as LeanAdam.step's "hooked"
+    @functools.wraps(original)
     def wrapper(*args, **kwargs):
         start = time.perf_counter()
         try:
@@ -51,6 +52,7 @@ def timed(owner, name: str, label: str):
 def instrument() -> None:
     timed(gymnasium.wrappers.TimeLimit, "step", "env.step (Gymnasium)")
     timed(gymnasium.wrappers.TimeLimit, "reset", "env.reset")
+    timed(slots.CartPoleSlots, "step", "env.step (CartPoleVectorEnv slots)")
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
     timed(replay.TransitionBuffer, "add", "replay add")
@@ -58,8 +60,7 @@ def instrument() -> None:
     timed(reinforce.DelightReinforceLoss, "forward", "loss forward")
     timed(dqn.DelightDQNLoss, "forward", "loss forward")
     timed(torch.Tensor, "backward", "backward")
-    timed(optim.LeanAdam, "step", "Adam step")  # DQN
-    timed(optim.MemberAdam, "step", "Adam step")  # policy gradient (a population of one)
+    timed(optim.MemberAdam, "step", "Adam step")
     timed(runlog.MetricsLog, "log", "metrics.csv row")
     # policy forward inside the episode collector
     original = collectors.FastEpisodeCollector.collect

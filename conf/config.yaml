@@ -13,7 +13,7 @@ collector: fast          # fast: plain Gymnasium stepping, TorchRL batches | tor
 device: cpu
 threads: 1               # torch threads per run; one is fastest for these small networks
 optim:
-  fused: true            # torch's fused Adam kernel: one call per step for all parameters (DQN: LeanAdam, PG: MemberAdam)
+  fused: true            # torch's fused Adam kernel (false: its single-tensor loop); each member its own Adam state
 buffer:                  # DQN methods only
   size: 10000
   batch_size: 64

@@ -37,5 +37,5 @@ def test_the_library_imports_nothing_from_the_application():
 def test_the_top_level_exports_only_the_delight_gate_api():
     import torchrl_delight
 
-    assert "LeanAdam" not in torchrl_delight.__all__
     assert {"DelightReinforceLoss", "DelightDQNLoss", "delight_gate", "surprisal", "delight"} <= set(torchrl_delight.__all__)
+    assert not any(name.endswith("Adam") for name in torchrl_delight.__all__)  # the study's optimizer stays in the study

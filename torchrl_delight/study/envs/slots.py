@@ -3,8 +3,8 @@
 Each slot is one environment with its own random stream (seeded by its own seed on its
 first reset), so what happens in a slot does not depend on the other slots.
 :func:`make_slots` picks the cheapest way to step a task's slots: Gymnasium's
-NumPy-vectorised ``CartPoleVectorEnv`` for CartPole-v1 (one call steps every slot),
-one Gymnasium environment per slot otherwise.
+NumPy-vectorised ``CartPoleVectorEnv`` for 8 or more CartPole-v1 slots (one call steps
+every slot), one Gymnasium environment per slot otherwise.
 """
 
 from __future__ import annotations
@@ -98,8 +98,13 @@ class CartPoleSlots:
         self.env.close()
 
 
+# One CartPoleVectorEnv step cost about 55 us here whatever the number of slots, one
+# Gymnasium CartPole step about 12 us: the vector environment pays from about 5 slots on.
+VECTOR_CARTPOLE_FROM = 8
+
+
 def make_slots(env_id: str, n_slots: int):
     """``n_slots`` environments of ``env_id``, stepped the cheapest way available."""
-    if env_id == "CartPole-v1":
+    if env_id == "CartPole-v1" and n_slots >= VECTOR_CARTPOLE_FROM:
         return CartPoleSlots(n_slots)
     return GymSlots(env_id, n_slots)
