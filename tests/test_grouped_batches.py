@@ -101,3 +101,41 @@ def test_a_per_group_threshold_works_with_a_number_eta_and_shapes_are_checked():
     assert out["gate_mean"].shape == (3,)
     with pytest.raises(ValueError, match=r"eta has shape \(2,\) but the batch has groups of shape \(3,\)"):
         make_loss(eta=torch.tensor([1.0, 2.0]), group_dims=1)(batch.clone())
+
+
+def test_groups_may_differ_in_gate_kind_and_advantage_standardisation():
+    episodes = [member_episode(n, seed) for seed, n in enumerate(LENGTHS)]
+    kinds, flags = ["sigmoid", "none", "hard"], [True, False, True]
+    mixed = make_loss(gate=kinds, normalize_advantage=flags, threshold=torch.tensor([0.0, 0.0, 0.2]), group_dims=1)
+    out = mixed(padded(episodes))
+    out["loss_actor"].sum().add(out["loss_value"].sum()).backward()
+    gradient_sum = None
+    for k, episode in enumerate(episodes):
+        solo = make_loss(gate=kinds[k], normalize_advantage=flags[k], threshold=[0.0, 0.0, 0.2][k])
+        solo_out = solo(episode.clone())
+        for key in solo_out.keys():
+            torch.testing.assert_close(out[key][k], solo_out[key], rtol=1e-5, atol=1e-6, msg=key)
+        (solo_out["loss_actor"] + solo_out["loss_value"]).backward()
+        grads = [p.grad for p in solo.parameters()]
+        gradient_sum = grads if gradient_sum is None else [a + b for a, b in zip(gradient_sum, grads)]
+    for mine, expected in zip(mixed.parameters(), gradient_sum):
+        torch.testing.assert_close(mine.grad, expected, rtol=1e-5, atol=1e-6)
+    assert out["gate_mean"][1] == 1  # the ungated member
+    mixed.gate = "sigmoid"  # one kind for all again
+    assert mixed.gate == "sigmoid" and mixed(padded(episodes))["gate_mean"][1] < 1
+
+
+def test_per_group_gate_kinds_and_flags_are_checked():
+    with pytest.raises(ValueError, match="gate as a list of kinds needs group_dims >= 1"):
+        make_loss(gate=["sigmoid", "none"])
+    with pytest.raises(ValueError, match=r"gate must list kinds from sigmoid, hard, none \(one per group\); got \['sigmoid', 'soft'\]"):
+        make_loss(gate=["sigmoid", "soft"], group_dims=1)
+    with pytest.raises(ValueError, match="normalize_advantage as one flag per group needs group_dims >= 1"):
+        make_loss(normalize_advantage=[True, False])
+    with pytest.raises(ValueError, match="normalize_advantage must be True or False"):
+        make_loss(normalize_advantage="yes")
+    batch = padded([member_episode(n, seed) for seed, n in enumerate(LENGTHS)])
+    with pytest.raises(ValueError, match=r"gate lists 2 kinds but the batch has 3 groups of shape \(3,\)"):
+        make_loss(gate=["sigmoid", "none"], group_dims=1)(batch.clone())
+    with pytest.raises(ValueError, match=r"normalize_advantage has shape \(2,\) but the batch has groups of shape \(3,\)"):
+        make_loss(normalize_advantage=[True, False], group_dims=1)(batch.clone())

@@ -20,8 +20,9 @@ from training import CONFIG_DIR, compose_config, metrics, summary, train_command
 MEMBERS = [(0, 1.0), (1, 0.3), (2, 3.0)]  # (seed, eta)
 
 
-def population(members, *overrides):
-    cfgs = [compose_config([f"seed={seed}", f"eta={eta}", *overrides]) for seed, eta in members]
+def population(members, *overrides, member_overrides=None):
+    member_overrides = member_overrides or [[] for _ in members]
+    cfgs = [compose_config([f"seed={seed}", f"eta={eta}", *overrides, *own]) for (seed, eta), own in zip(members, member_overrides)]
     seeds = [seed for seed, _ in members]
     actor, critic = make_actor(4, 2, 32, seeds), make_critic(4, 32, seeds)
     loss = make_pg_loss(cfgs, actor, critic)
@@ -29,13 +30,15 @@ def population(members, *overrides):
     return loss, optimizer, make_collector(cfgs, actor)
 
 
-@pytest.mark.parametrize("normalize", ["false", "true"])
-@pytest.mark.parametrize("method", ["dpg", "reinforce"])
+@pytest.mark.parametrize("normalize", ["false", "true", "mixed"])
+@pytest.mark.parametrize("method", ["dpg", "reinforce", "mixed"])
 def test_one_population_update_equals_each_members_solo_update(method, normalize):
-    overrides = [f"method={method}", f"method.normalize_advantage={normalize}"]
-    loss, optimizer, collector = population(MEMBERS, *overrides)
+    methods = ["dpg", "reinforce", "dpg"] if method == "mixed" else [method] * len(MEMBERS)
+    flags = ["true", "false", "false"] if normalize == "mixed" else [normalize] * len(MEMBERS)
+    member_overrides = [[f"method={m}", f"method.normalize_advantage={f}"] for m, f in zip(methods, flags)]
+    loss, optimizer, collector = population(MEMBERS, member_overrides=member_overrides)
     batch, _ = collector.collect([1] * len(MEMBERS))
-    solos = [population([member], *overrides) for member in MEMBERS]
+    solos = [population([member], *overrides) for member, overrides in zip(MEMBERS, member_overrides)]
     outs = update(loss, optimizer, batch.clone(), [True] * len(MEMBERS))
     for k, (solo_loss, solo_optimizer, _) in enumerate(solos):
         row = batch[k : k + 1]
@@ -54,9 +57,12 @@ def dqn_population(members, *overrides):
     return loss, MemberAdam([(loss.parameters(), 1e-2)], len(members))
 
 
-@pytest.mark.parametrize("method", ["delight_dqn", "dqn"])
+@pytest.mark.parametrize("method", ["delight_dqn", "dqn", "mixed"])
 def test_one_dqn_population_update_equals_each_members_solo_update(method):
-    loss, optimizer = dqn_population(MEMBERS, f"method={method}")
+    methods = ["delight_dqn", "dqn", "delight_dqn"] if method == "mixed" else [method] * len(MEMBERS)
+    cfgs = [compose_config([f"seed={seed}", f"eta={eta}", f"method={name}"]) for (seed, eta), name in zip(MEMBERS, methods)]
+    loss = make_dqn_loss(cfgs, make_q_network(4, 2, 32, [seed for seed, _ in MEMBERS]))
+    optimizer = MemberAdam([(loss.parameters(), 1e-2)], len(MEMBERS))
     buffer = TransitionBuffer(100, 4, seeds=[seed for seed, _ in MEMBERS])
     generator = torch.Generator().manual_seed(0)
     for t in range(60):
@@ -70,7 +76,7 @@ def test_one_dqn_population_update_equals_each_members_solo_update(method):
     batch = buffer.sample(16)
     out = gradient_step(loss, optimizer, batch.clone(), [True] * len(MEMBERS))
     for k, member in enumerate(MEMBERS):
-        solo_loss, solo_optimizer = dqn_population([member], f"method={method}")
+        solo_loss, solo_optimizer = dqn_population([member], f"method={methods[k]}")
         with torch.no_grad():
             for p in solo_loss.target_value_network_params.values(True, True):
                 p.mul_(0.5)
@@ -193,11 +199,12 @@ def test_a_refused_member_does_not_stop_its_group(tmp_path):
 
 def test_runs_that_cannot_share_a_process_go_to_different_groups(tmp_path):
     result = train_command(
-        "-m", "method=dpg,reinforce", "seed=0,1", "episodes=3", "progress=false", "population.size=4",
+        "-m", "method=dpg,reinforce,dqn", "seed=0,1", "episodes=3", "progress=false", "population.size=4",
         f"hydra.sweep.dir={tmp_path}", check=True,
     )
-    assert "Launching 2 jobs" in result.stdout + result.stderr  # gated and ungated runs apart
-    assert len(list(tmp_path.glob("*/summary.json"))) == 4
+    assert "Launching 2 jobs" in result.stdout + result.stderr  # gated and ungated PG together, DQN apart
+    methods = sorted(summary(p.parent)["method"] for p in tmp_path.glob("*/summary.json"))
+    assert methods == ["dpg", "dpg", "dqn", "dqn", "reinforce", "reinforce"]
 
 
 @pytest.mark.parametrize("argv, message", [

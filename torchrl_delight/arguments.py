@@ -15,18 +15,21 @@ GATE_KINDS = ("sigmoid", "hard", "none")
 def check_gate_arguments(
     *,
     eta=1.0,
-    gate: str = "sigmoid",
+    gate="sigmoid",
     threshold=0.0,
     surprisal_clip=None,
 ) -> None:
     """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed.
 
-    ``eta`` and ``threshold`` may also be tensors (one value per group of a grouped
-    batch); every entry is checked.
+    ``eta`` and ``threshold`` may also be tensors, and ``gate`` a list or tuple of
+    kinds (one value per group of a grouped batch); every entry is checked.
     """
     if not _all_entries(eta, lambda x: math.isfinite(x) and x > 0):
         raise ValueError(f"eta must be a finite positive number{_or_tensor(eta)}, got {_shown(eta)}")
-    if gate not in GATE_KINDS:
+    if isinstance(gate, (list, tuple)):
+        if not gate or any(not isinstance(kind, str) or kind not in GATE_KINDS for kind in gate):
+            raise ValueError(f"gate must list kinds from {', '.join(GATE_KINDS)} (one per group); got {list(gate)!r}")
+    elif not isinstance(gate, str) or gate not in GATE_KINDS:
         raise ValueError(f"gate must be one of {', '.join(GATE_KINDS)}; got {gate!r}")
     if not _all_entries(threshold, math.isfinite):
         raise ValueError(f"threshold must be a finite number{_or_tensor(threshold)}, got {_shown(threshold)}")

@@ -80,11 +80,11 @@ def apply_gate(chi: torch.Tensor, eta, kind: str, threshold) -> torch.Tensor:
     if kind == "none":
         return torch.ones_like(chi)
     if isinstance(threshold, torch.Tensor):
-        threshold = _align(threshold, chi)
+        threshold = broadcast_groups(threshold, chi)
     if kind == "hard":
         return (chi > threshold).to(chi.dtype)
     if isinstance(eta, torch.Tensor):
-        eta = _align(eta, chi)
+        eta = broadcast_groups(eta, chi)
     elif not isinstance(threshold, torch.Tensor) and not threshold:
         return torch.sigmoid(chi / eta)
     # torch.sigmoid maps +-inf to 1/0, so an overflowing ratio stays finite.
@@ -113,15 +113,15 @@ def standardize(
 
     With ``group_dims=g``, each index of the first ``g`` dimensions is standardised on its own.
     """
-    mean = _align(masked_mean(value, mask, group_dims), value)
-    var = _align(masked_mean((value - mean).pow(2), mask, group_dims), value)
+    mean = broadcast_groups(masked_mean(value, mask, group_dims), value)
+    var = broadcast_groups(masked_mean((value - mean).pow(2), mask, group_dims), value)
     result = (value - mean) / (var.sqrt() + eps)
     if mask is not None:
         result = torch.where(mask, result, torch.zeros_like(result))
     return result
 
 
-def _align(per_group: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+def broadcast_groups(per_group: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     """A per-group tensor (leading dims of ``like``) with trailing singleton dims, to broadcast against ``like``."""
     return per_group.reshape(per_group.shape + (1,) * (like.ndim - per_group.ndim))
 

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import unravel_key_list
 
-from torchrl_delight.gate import apply_gate, check_gate_arguments, masked_mean
+from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean
 
 DIAGNOSTIC_KEYS = ("gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy")
 
@@ -22,7 +22,9 @@ class GateSettings:
     and each group is its own batch: advantages are standardised per group, losses
     and diagnostics are reduced per group (shape ``batch_size[:g]``; sum them to
     train every group at once), and ``eta``/``threshold`` may be tensors with one
-    value per group (shape ``batch_size[:g]``). Both losses take ``group_dims``.
+    value per group (shape ``batch_size[:g]``), and ``gate`` a list of kinds, one per
+    group in row-major order (e.g. ``["sigmoid", "none"]``: a gated and an ungated
+    member side by side). Both losses take ``group_dims``.
 
     A loss names its output's keys in two class attributes, ``loss_keys`` (its
     TorchRL base class's ``out_keys``, in their order, always there) and
@@ -46,7 +48,8 @@ class GateSettings:
         if not (isinstance(group_dims, int) and not isinstance(group_dims, bool) and group_dims >= 0):
             raise ValueError(f"group_dims must be an integer >= 0, got {group_dims!r}")
         self.group_dims = group_dims
-        self._eta, self._gate, self._threshold = self._setting("eta", eta), gate, self._setting("threshold", threshold)
+        self._eta, self._threshold = self._setting("eta", eta), self._setting("threshold", threshold)
+        self._gate = self._kinds(gate)
         self.diagnostics = diagnostics
 
     def _setting(self, name: str, value) -> float | torch.Tensor:
@@ -56,6 +59,14 @@ class GateSettings:
         if not self.group_dims:
             raise ValueError(f"{name} as a tensor needs group_dims >= 1 (one value per group), got group_dims=0")
         return value.detach().to(torch.get_default_dtype()).clone()
+
+    def _kinds(self, gate) -> str | tuple[str, ...]:
+        """A checked gate kind as stored: a string, or a tuple of one kind per group."""
+        if isinstance(gate, str):
+            return gate
+        if not self.group_dims:
+            raise ValueError("gate as a list of kinds needs group_dims >= 1 (one kind per group), got group_dims=0")
+        return tuple(gate)
 
     def _available_out_keys(self) -> list[str]:
         return [*self.loss_keys, *(self.diagnostic_keys if self._diagnostics else ())]
@@ -134,13 +145,14 @@ class GateSettings:
         self._eta = self._setting("eta", value)
 
     @property
-    def gate(self) -> str:
+    def gate(self) -> str | tuple[str, ...]:
+        """The gate kind: a string, or a tuple of one kind per group (``group_dims``)."""
         return self._gate
 
     @gate.setter
     def gate(self, value) -> None:
         check_gate_arguments(gate=value)
-        self._gate = value
+        self._gate = self._kinds(value)
 
     @property
     def threshold(self) -> float | torch.Tensor:
@@ -170,7 +182,20 @@ class GateSettings:
                     f"{name} has shape {tuple(value.shape)} but the batch has groups of shape {tuple(groups)} "
                     f"(its first group_dims={self.group_dims} dimensions)"
                 )
-        return apply_gate(chi, self._eta, self._gate, self._threshold)
+        kinds = self._gate
+        if isinstance(kinds, str):
+            return apply_gate(chi, self._eta, kinds, self._threshold)
+        if len(kinds) != groups.numel():
+            raise ValueError(
+                f"gate lists {len(kinds)} kinds but the batch has {groups.numel()} groups of shape {tuple(groups)} "
+                f"(its first group_dims={self.group_dims} dimensions)"
+            )
+        weight = None
+        for kind in dict.fromkeys(kinds):  # each distinct kind once, for the groups that use it
+            part = apply_gate(chi, self._eta, kind, self._threshold)
+            chosen = broadcast_groups(torch.tensor([k == kind for k in kinds]).reshape(groups), chi)
+            weight = part if weight is None else torch.where(chosen, part, weight)
+        return weight
 
 
 def is_plain_estimator(estimator, kind) -> bool:

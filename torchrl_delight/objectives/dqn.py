@@ -54,7 +54,8 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             (ensemble members, a population of runs): each group's loss and
             diagnostics are its own batch's means (shape ``batch_size[:group_dims]``;
             sum the losses to train every group at once), ``eta``/``threshold`` may be
-            tensors of that shape. Defaults to 0.
+            tensors of that shape and ``gate`` a list of kinds, one per group
+            (Delightful DQN and DQN side by side). Defaults to 0.
         **kwargs: passed to :class:`~torchrl.objectives.DQNLoss`
             (``double_dqn``, ``delay_value``, ``action_space``, ``loss_function``, ...).
 

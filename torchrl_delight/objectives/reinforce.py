@@ -15,6 +15,7 @@ from torchrl.objectives.value import TD1Estimator
 from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, is_plain_estimator, loss_output
 from torchrl_delight.objectives.returns import td1_returns
 from torchrl_delight.gate import (
+    broadcast_groups,
     check_gate_arguments,
     delight,
     gate_diagnostics,
@@ -57,6 +58,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         normalize_advantage (bool): standardise the advantage over the batch (masked
             entries excluded) before it is gated and used, so that ``eta`` does not
             depend on the reward scale. Not the paper's method. Defaults to ``False``.
+            With ``group_dims``, a list of flags (one per group) standardises only
+            the groups flagged.
         **kwargs: passed to :class:`~torchrl.objectives.ReinforceLoss`
             (``loss_critic_type``, ``reduction``, ``delay_value``, ``clip_value``, ...).
         diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
@@ -65,7 +68,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             (ensemble members, a population of runs, agents). Each group is then its
             own batch: its own advantage standardisation, losses and diagnostics of
             shape ``batch_size[:group_dims]`` (sum them to train all groups at once),
-            and ``eta``/``threshold`` may be tensors of that shape. Defaults to 0.
+            ``eta``/``threshold`` may be tensors of that shape and ``gate`` a list of
+            kinds, one per group. Defaults to 0.
 
     The output holds ``loss_actor`` and ``loss_value`` as ``ReinforceLoss`` does,
     and detached diagnostics: ``gate_mean``, ``gate_kept_fraction`` (share of
@@ -130,7 +134,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         super().__init__(actor_network, critic_network, **kwargs)
         self._init_gate(eta, gate, threshold, diagnostics, group_dims)
         self.surprisal_clip = surprisal_clip
-        self.normalize_advantage = bool(normalize_advantage)
+        self.normalize_advantage = self._normalize_setting(normalize_advantage)
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -140,8 +144,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         if log_prob.shape == advantage.shape[:-1]:
             log_prob = log_prob.unsqueeze(-1)
         mask = self._valid_mask(tensordict, like=log_prob)
-        if self.normalize_advantage:
-            advantage = standardize(advantage, mask, group_dims=self.group_dims)
+        advantage = self._maybe_standardized(advantage, mask)
 
         ell = surprisal(log_prob.detach(), self.surprisal_clip)
         chi = delight(advantage, ell)
@@ -157,6 +160,31 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             out.update(gate_diagnostics(weight, chi, ell, mask, group_dims=self.group_dims))
             out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
         return loss_output(self._selected(out))
+
+    def _normalize_setting(self, value) -> bool | torch.Tensor:
+        """``normalize_advantage`` as stored: a bool, or a bool tensor of one flag per group."""
+        if isinstance(value, (list, tuple, torch.Tensor)):
+            if not self.group_dims:
+                raise ValueError("normalize_advantage as one flag per group needs group_dims >= 1, got group_dims=0")
+            flags = torch.as_tensor(value)
+            if flags.dtype != torch.bool:
+                raise ValueError(f"normalize_advantage per group must be booleans, got {flags.tolist()!r}")
+            return flags
+        if not isinstance(value, bool):
+            raise ValueError(f"normalize_advantage must be True or False (or one flag per group), got {value!r}")
+        return value
+
+    def _maybe_standardized(self, advantage: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        flags = self.normalize_advantage
+        if isinstance(flags, bool):
+            return standardize(advantage, mask, group_dims=self.group_dims) if flags else advantage
+        groups = advantage.shape[: self.group_dims]
+        if flags.shape != groups:
+            raise ValueError(
+                f"normalize_advantage has shape {tuple(flags.shape)} but the batch has groups of shape {tuple(groups)}"
+            )
+        standardized = standardize(advantage, mask, group_dims=self.group_dims)
+        return torch.where(broadcast_groups(flags, advantage), standardized, advantage)
 
     def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
         # As in ReinforceLoss: an advantage already in the batch is reused.

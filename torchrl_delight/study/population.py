@@ -26,9 +26,14 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from torchrl_delight.study.config import check_run_dir
 from torchrl_delight.study.runlog import atomic_write_text
 
-# What the members of one population may differ in; runs that differ in anything
-# else (the task, the method, the network, the budget, ...) go to different groups.
-MEMBER_KEYS = ("seed", "eta", "method.threshold", "resume", "progress", "population")
+# What the members of one population may differ in: the gated and ungated variants of
+# a method family (its name and gate kind), eta, threshold, advantage standardisation and
+# seed. Runs that differ in anything else (the task, the family, the network, the
+# budget, ...) go to different groups.
+MEMBER_KEYS = (
+    "seed", "eta", "method.name", "method.gate", "method.threshold", "method.normalize_advantage",
+    "resume", "progress", "population",
+)
 MANIFEST_DIR = ".population"
 
 

@@ -9,8 +9,14 @@ from torchrl.objectives import ValueEstimators
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 
 
+def per_member(values: list):
+    """One setting for a population: the value all members share, or the list of theirs."""
+    return values[0] if all(value == values[0] for value in values) else list(values)
+
+
 def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
-    """One loss for a population's members (a batch's first dimension): each its own eta and threshold.
+    """One loss for a population's members (a batch's first dimension): each its own eta,
+    threshold, gate kind and advantage standardisation.
 
     Members share everything else (the sweeper groups only runs that do).
     """
@@ -19,10 +25,10 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
         actor,
         critic,
         eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
-        gate=method.gate,
+        gate=per_member([cfg.method.gate for cfg in cfgs]),
         threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
         surprisal_clip=method.surprisal_clip,
-        normalize_advantage=method.normalize_advantage,
+        normalize_advantage=per_member([bool(cfg.method.normalize_advantage) for cfg in cfgs]),
         loss_critic_type=method.loss_critic_type,
         group_dims=1,
     )
@@ -32,12 +38,12 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
 
 
 def make_dqn_loss(cfgs: list[DictConfig], q_network) -> DelightDQNLoss:
-    """One loss for a population's members (a batch's first dimension): each its own eta and threshold."""
+    """One loss for a population's members (a batch's first dimension): each its own eta, threshold and gate kind."""
     method = cfgs[0].method
     loss = DelightDQNLoss(
         q_network,
         eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
-        gate=method.gate,
+        gate=per_member([cfg.method.gate for cfg in cfgs]),
         threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
         double_dqn=method.double_dqn,
         delay_value=True,
