@@ -75,3 +75,12 @@ def train(
         log.append((steps, time.perf_counter() - start, length))
     env.close()
     return log
+
+
+if __name__ == "__main__":
+    import sys
+
+    torch.set_num_threads(1)
+    episodes, learning_starts = (int(a) for a in (sys.argv[1:] + ["300", "1000"][len(sys.argv) - 1 :])[:2])
+    result = train(episodes=episodes, learning_starts=learning_starts)
+    print(f"{result[-1][0]} env steps in {result[-1][1]:.1f} s: {result[-1][0] / result[-1][1]:.0f} steps/s")

@@ -66,6 +66,8 @@ def train(env_id="CartPole-v1", episodes=300, seed=0, hidden=128, lr=1e-3, gamma
 
 
 if __name__ == "__main__":
+    import sys
+
     torch.set_num_threads(1)
-    result = train(episodes=1000)
+    result = train(episodes=int(sys.argv[1]) if len(sys.argv) > 1 else 1000)
     print(f"{result[-1][0]} env steps in {result[-1][1]:.1f} s: {result[-1][0] / result[-1][1]:.0f} steps/s")

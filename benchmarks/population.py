@@ -64,6 +64,24 @@ def label(size: int) -> str:
     return "one run per process" if size == 1 else f"population.size={size}"
 
 
+def run_contest(name: str, episodes: int | None = None, repeats: int = 1) -> dict:
+    """One contest's samples (seconds per whole sweep), medians and speedups over one run per process."""
+    contest = CONTESTS[name]
+    episodes = episodes or contest["episodes"]
+    samples = {label(size): [] for size in contest["sizes"]}
+    for round_ in range(repeats):
+        sizes = contest["sizes"] if round_ % 2 == 0 else list(reversed(contest["sizes"]))
+        for size in sizes:
+            samples[label(size)].append(sweep_seconds(contest, size, episodes))
+            print(f"{name} round {round_ + 1}: {label(size)} {samples[label(size)][-1]:.1f} s", flush=True)
+    baseline = statistics.median(samples[label(1)])
+    rows = [
+        {"contest": key, "seconds": statistics.median(values), "speedup": baseline / statistics.median(values)}
+        for key, values in samples.items()
+    ]
+    return {"title": contest["title"], "episodes": episodes, "samples": samples, "rows": rows}
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--contest", choices=[*CONTESTS, "all"], default="all")
@@ -73,22 +91,9 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     results = json.loads(args.out.read_text()) if args.out.exists() and args.contest != "all" else {}
     for name in CONTESTS if args.contest == "all" else [args.contest]:
-        contest = CONTESTS[name]
-        episodes = args.episodes or contest["episodes"]
-        samples = {label(size): [] for size in contest["sizes"]}
-        for round_ in range(args.repeats):
-            sizes = contest["sizes"] if round_ % 2 == 0 else list(reversed(contest["sizes"]))
-            for size in sizes:
-                samples[label(size)].append(sweep_seconds(contest, size, episodes))
-                print(f"{name} round {round_ + 1}: {label(size)} {samples[label(size)][-1]:.1f} s", flush=True)
-        baseline = statistics.median(samples[label(1)])
-        rows = [
-            {"contest": key, "seconds": statistics.median(values), "speedup": baseline / statistics.median(values)}
-            for key, values in samples.items()
-        ]
-        results[name] = {"title": contest["title"], "episodes": episodes, "samples": samples, "rows": rows}
-        print(f"\n| {contest['title']}, {episodes} episodes, 2 joblib workers | seconds | speedup |\n|---|---|---|")
-        for row in rows:
+        results[name] = result = run_contest(name, args.episodes, args.repeats)
+        print(f"\n| {result['title']}, {result['episodes']} episodes, 2 joblib workers | seconds | speedup |\n|---|---|---|")
+        for row in result["rows"]:
             print(f"| {row['contest']} | {row['seconds']:.1f} | {row['speedup']:.2f} |")
     args.out.write_text(json.dumps(results, indent=2) + "\n")
 

@@ -3,11 +3,14 @@
     python benchmarks/throughput.py            # the README's table (about 30 minutes here)
     python benchmarks/throughput.py --quick    # a smoke run with tiny budgets
 
-Contenders run in this one process (the multirun contest as commands), alternating,
-``--repeats`` times (the multirun contest ``--sweep-repeats`` times: it takes several
-minutes a round); the order within a round flips every round, so that neither side
-always runs first. Each figure is the median, each ratio pipeline / baseline.
-Results go to ``benchmarks/results.json``.
+Contenders run in this one process, alternating, ``--repeats`` times: the pipelines
+in-process against the plain loops, and whole processes (start-up included) of
+``train.py`` against the plain loops' scripts; the order within a round flips every
+round, so that neither side always runs first. The multirun contest and the
+population contests (``benchmarks/population.py``: whole sweeps as populations
+against one run per process) run ``--sweep-repeats`` times: they take minutes a
+round. Each figure is the median, each ratio pipeline / baseline (for sweeps,
+baseline seconds / contender seconds). Results go to ``benchmarks/results.json``.
 """
 
 from __future__ import annotations
@@ -35,13 +38,15 @@ from hydra.core.global_hydra import GlobalHydra  # noqa: E402
 import plain_dqn  # noqa: E402
 import plain_pg  # noqa: E402
 import plain_pg_slow  # noqa: E402
+import population  # noqa: E402
 from torchrl_delight.study.app import run  # noqa: E402
 from torchrl_delight.study.runlog import read_metrics  # noqa: E402
 
 # DQN runs 300 episodes (about 30k env steps, half a minute): shorter runs here vary
 # by +-20% from one to the next.
 FULL = {"pg_episodes": 1000, "dqn_episodes": 300, "pg16_episodes": 1600, "sweep_episodes": 2000, "learning_starts": 1000}
-QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_episodes": 10, "learning_starts": 100}
+QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_episodes": 10, "learning_starts": 100,
+         "population_episodes": 2}
 
 
 def pipeline(overrides: list[str]) -> list[dict]:
@@ -95,6 +100,27 @@ def sweep_seconds(budget: dict, parallel: bool, sweep_dir: Path) -> float:
     return time.perf_counter() - start
 
 
+def process_rate(budget: dict, family: str, ours: bool, run_dir: Path) -> float:
+    """Env steps per second of a whole process, start-up included: train.py or the plain loop."""
+    episodes = budget["pg_episodes"] if family == "pg" else budget["dqn_episodes"]
+    if ours:
+        method = "dpg" if family == "pg" else f"delight_dqn method.learning_starts={budget['learning_starts']}"
+        command = [sys.executable, str(ROOT / "train.py"), *f"method={method}".split(), f"episodes={episodes}",
+                   "progress=false", "checkpoint_every=0", f"hydra.run.dir={run_dir}"]
+    else:
+        command = [sys.executable, str(HERE / f"plain_{family}.py"), str(episodes)]
+        if family == "dqn":
+            command.append(str(budget["learning_starts"]))
+    start = time.perf_counter()
+    result = subprocess.run(command, check=True, capture_output=True, text=True, cwd=ROOT)
+    seconds = time.perf_counter() - start
+    if ours:
+        steps = json.loads((run_dir / "summary.json").read_text())["env_steps"]
+    else:
+        steps = int(result.stdout.split(" env steps")[0].split()[-1])
+    return steps / seconds
+
+
 def machine() -> dict:
     model = platform.processor()
     try:
@@ -115,7 +141,14 @@ CONTESTS = [
     ("DQN pipeline / plain DQN loop", "pipeline_dqn", "plain_dqn", 1.0),
     ("PG, 16 episodes per batch / plain single-env loop (efficient)", "pipeline_pg16", "plain_pg", 3.0),
     ("4-run parallel multirun / sequential", "sweep_parallel", "sweep_sequential", 1.7),
+    ("whole process, start-up included: PG train.py / plain PG loop (efficient)", "process_pg", "process_plain_pg", 1.0),
+    ("whole process, start-up included: DQN train.py / plain DQN loop", "process_dqn", "process_plain_dqn", 1.0),
 ]
+POPULATION_TARGETS = {("pg", "population.size=16"): 4.0, ("dqn", "population.size=8"): 3.0}
+PROCESSES = {
+    "process_pg": ("pg", True), "process_plain_pg": ("pg", False),
+    "process_dqn": ("dqn", True), "process_plain_dqn": ("dqn", False),
+}
 
 
 def main(argv=None) -> dict:
@@ -123,6 +156,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5, help="rounds of the in-process contests")
     parser.add_argument("--sweep-repeats", type=int, default=3, help="rounds of the multirun contest")
     parser.add_argument("--quick", action="store_true", help="tiny budgets: checks the script, not the speed")
+    parser.add_argument("--population-contests", nargs="*", choices=list(population.CONTESTS),
+                        default=list(population.CONTESTS), help="which population contests to run (default: all)")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     args = parser.parse_args(argv)
     for flag, value in (("--repeats", args.repeats), ("--sweep-repeats", args.sweep_repeats)):
@@ -131,7 +166,7 @@ def main(argv=None) -> dict:
     budget = QUICK if args.quick else FULL
     torch.set_num_threads(1)
     runs = contenders(budget)
-    samples: dict[str, list[float]] = {name: [] for name in [*runs, "sweep_parallel", "sweep_sequential"]}
+    samples: dict[str, list[float]] = {name: [] for name in [*runs, "sweep_parallel", "sweep_sequential", *PROCESSES]}
     with tempfile.TemporaryDirectory() as scratch:
         for repeat in range(max(args.repeats, args.sweep_repeats)):
             flip = (lambda order: order) if repeat % 2 == 0 else (lambda order: order[::-1])
@@ -139,11 +174,20 @@ def main(argv=None) -> dict:
                 for name in flip(list(runs)):
                     samples[name].append(runs[name]())
                     print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
+                for name in flip(list(PROCESSES)):
+                    family, ours = PROCESSES[name]
+                    samples[name].append(process_rate(budget, family, ours, Path(scratch) / f"{name}-{repeat}"))
+                    print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
             if repeat < args.sweep_repeats:
                 for parallel, name in flip([(False, "sweep_sequential"), (True, "sweep_parallel")]):
                     seconds = sweep_seconds(budget, parallel, Path(scratch) / f"{name}-{repeat}")
                     samples[name].append(4 * budget["sweep_episodes"] / seconds)  # whole sweep, episodes/s
                     print(f"repeat {repeat + 1}: {name} {seconds:.1f} s", flush=True)
+    # The population contests (benchmarks/population.py): whole sweeps, each contender against one run per process.
+    populations = {
+        name: population.run_contest(name, budget.get("population_episodes"), args.sweep_repeats)
+        for name in args.population_contests
+    }
     medians = {name: statistics.median(values) for name, values in samples.items()}
     results = {
         "machine": machine(),
@@ -158,13 +202,23 @@ def main(argv=None) -> dict:
              # each repeat's pipeline over the baseline measured next to it: the spread
              "repeat_ratios": [a / b for a, b in zip(samples[ours], samples[base])]}
             for title, ours, base, target in CONTESTS
+        ]
+        + [
+            {"contest": f"{result['title']}, {result['episodes']} episodes: {row['contest']} / one run per process "
+                        "(whole sweeps, 2 joblib workers)",
+             "ratio": row["speedup"], "target": POPULATION_TARGETS.get((name, row["contest"])),
+             "pipeline": row["seconds"], "baseline": result["rows"][0]["seconds"], "repeat_ratios": None}
+            for name, result in populations.items()
+            for row in result["rows"][1:]
         ],
+        "populations": populations,
         "units": "env steps/s (sweeps: episodes/s of the whole sweep)",
     }
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print("\n| contest | pipeline | baseline | ratio | target |\n|---|---|---|---|---|")
     for row in results["contests"]:
-        print(f"| {row['contest']} | {row['pipeline']:.0f} | {row['baseline']:.0f} | {row['ratio']:.2f} | >= {row['target']} |")
+        target = f">= {row['target']}" if row["target"] else ""
+        print(f"| {row['contest']} | {row['pipeline']:.0f} | {row['baseline']:.0f} | {row['ratio']:.2f} | {target} |")
     print(f"\nwritten to {args.out}")
     return results
 

@@ -14,10 +14,14 @@ def test_throughput_benchmark_quick_run_writes_every_contest(tmp_path, monkeypat
     import throughput
 
     out = tmp_path / "results.json"
-    throughput.main(["--quick", "--repeats", "2", "--sweep-repeats", "1", "--out", str(out)])
+    throughput.main(["--quick", "--repeats", "2", "--sweep-repeats", "1", "--population-contests", "dqn", "--out", str(out)])
     results = json.loads(out.read_text())
-    assert [c["contest"] for c in results["contests"]] == [title for title, *_ in throughput.CONTESTS]
+    titles = [title for title, *_ in throughput.CONTESTS]
+    assert [c["contest"] for c in results["contests"]][: len(titles)] == titles
+    population_rows = results["contests"][len(titles) :]
+    assert len(population_rows) == 2 and all("Delightful DQN" in row["contest"] for row in population_rows)
     assert all(len(results["samples"][name]) == 2 for name in ("plain_pg", "pipeline_pg", "plain_dqn", "pipeline_dqn"))
+    assert all(len(results["samples"][name]) == 2 for name in throughput.PROCESSES)
     assert len(results["samples"]["sweep_parallel"]) == 1
     for contest in results["contests"]:
         assert math.isfinite(contest["ratio"]) and contest["ratio"] > 0

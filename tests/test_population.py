@@ -197,6 +197,19 @@ def test_a_refused_member_does_not_stop_its_group(tmp_path):
     assert summary(existing)["episodes"] == 3
 
 
+def test_groups_are_planned_by_key_and_size_the_costliest_first():
+    from torchrl_delight.study.population import plan_groups
+
+    def job(name, family, episodes, env_id="CartPole-v1"):
+        config = {"episodes": None, "env": {"id": env_id, "episodes": episodes}, "method": {"family": family}}
+        return {"name": name, "key": f"{family}/{episodes}/{env_id}", "config": config}
+
+    jobs = [job(f"pg{i}", "pg", 100) for i in range(5)] + [job(f"dqn{i}", "dqn", 100) for i in range(2)]
+    jobs += [job(f"long{i}", "pg", 100, "Acrobot-v1") for i in range(2)]  # 500 steps an episode, CartPole's 500 too
+    groups = [[j["name"] for j in group] for group in plan_groups(jobs, size=3)]
+    assert groups == [["dqn0", "dqn1"], ["pg0", "pg1", "pg2"], ["pg3", "pg4"], ["long0", "long1"]]
+
+
 def test_runs_that_cannot_share_a_process_go_to_different_groups(tmp_path):
     result = train_command(
         "-m", "method=dpg,reinforce,dqn", "seed=0,1", "episodes=3", "progress=false", "population.size=4",

@@ -7,6 +7,9 @@ defaults:
   - override /hydra/launcher: joblib
 resume: auto
 progress: false
+# Populations of 18 runs: three groups per task (the 54 runs of a task share a family)
+population:
+  size: 18
 hydra:
   launcher:
     n_jobs: 2

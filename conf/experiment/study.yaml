@@ -6,6 +6,9 @@ defaults:
   - override /hydra/launcher: joblib
 resume: auto
 progress: false
+# Populations of 10: each cell's gated and vanilla runs (5 seeds each) train together
+population:
+  size: 10
 hydra:
   launcher:
     n_jobs: 2

@@ -24,6 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from torchrl_delight.study.config import check_run_dir
+from torchrl_delight.study.envs import describe
 from torchrl_delight.study.runlog import atomic_write_text
 
 # What the members of one population may differ in: the gated and ungated variants of
@@ -49,12 +50,31 @@ def group_key(cfg: DictConfig) -> str:
     return json.dumps(container, sort_keys=True)
 
 
+# A member's cost per env step, relative to a policy-gradient member's: a DQN member
+# takes a gradient step on every env step (measured here: roughly 10x).
+STEP_COST = {"pg": 1.0, "dqn": 10.0}
+
+
+def expected_cost(group: list[dict]) -> float:
+    """A rough cost of training ``group``: members x episodes x steps per episode x the family's step cost."""
+    cfg = group[0]["config"]
+    episodes = cfg["episodes"] if cfg["episodes"] is not None else cfg["env"]["episodes"]
+    steps = describe(cfg["env"]["id"])["max_episode_steps"] or 1000
+    return len(group) * episodes * steps * STEP_COST.get(cfg["method"]["family"], 1.0)
+
+
 def plan_groups(jobs: list[dict], size: int) -> list[list[dict]]:
-    """Groups of up to ``size`` jobs with equal keys, in the sweep's order of first appearance."""
+    """Groups of up to ``size`` jobs with equal keys, the costliest first.
+
+    The launcher hands jobs to its workers in order, so starting the long groups
+    first keeps one of them from running alone at the end (ties keep the sweep's
+    order of first appearance).
+    """
     by_key: dict[str, list[dict]] = {}
     for job in jobs:
         by_key.setdefault(job["key"], []).append(job)
-    return [members[i : i + size] for members in by_key.values() for i in range(0, len(members), size)]
+    groups = [members[i : i + size] for members in by_key.values() for i in range(0, len(members), size)]
+    return sorted(groups, key=expected_cost, reverse=True)
 
 
 class GroupingSweeper(BasicSweeper):
