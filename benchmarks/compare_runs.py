@@ -1,6 +1,6 @@
 """Do two sets of runs of the same cells agree? Final mean50 per cell, with 95% bootstrap CIs.
 
-    python benchmarks/compare_runs.py results/runs/study results/runs/population_check/study
+    python benchmarks/compare_runs.py results/runs/study results/runs/population/study
 
 Reads every ``summary.json`` under each root (``metrics.csv`` is not needed), groups
 runs into cells (task, method, shaping, advantage scaling, eta) and prints, for the

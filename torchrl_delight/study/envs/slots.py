@@ -31,14 +31,14 @@ class GymSlots:
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
         """Step ``slots`` with ``actions``; returns their observations, rewards, terminated and truncated flags."""
-        results = [self.envs[slot].step(action) for slot, action in zip(slots.tolist(), actions.tolist())]
-        obs, reward, terminated, truncated, _ = zip(*results) if results else ((),) * 5
-        return (
-            np.asarray(obs, dtype=np.float32).reshape(len(results), self.observation_size),
-            np.asarray(reward, dtype=np.float32),
-            np.asarray(terminated, dtype=np.bool_),
-            np.asarray(truncated, dtype=np.bool_),
-        )
+        n = len(slots)
+        obs = np.empty((n, self.observation_size), dtype=np.float32)
+        reward = np.empty(n, dtype=np.float32)
+        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        envs = self.envs
+        for j, (slot, action) in enumerate(zip(slots.tolist(), actions.tolist())):
+            obs[j], reward[j], terminated[j], truncated[j], _ = envs[slot].step(action)
+        return obs, reward, terminated, truncated
 
     def rng_state(self, slot: int) -> dict:
         return env_rng_state(self.envs[slot])
