@@ -16,7 +16,8 @@ from torch import nn
 from torchrl.collectors import Collector
 
 from torchrl_delight.study.collectors.common import EpisodeStats, seeded_torchrl_env
-from torchrl_delight.study.envs import env_rng_state, make_gym_env, set_env_rng_state, shaped_reward
+from torchrl_delight.study.envs import shaped_reward
+from torchrl_delight.study.envs.slots import make_slots
 
 
 class EpsilonGreedy:
@@ -79,69 +80,67 @@ class EpsilonGreedyModule(TensorDictModuleBase):
 
 
 class FastTransitionRunner:
-    """Steps each member's Gymnasium environment one transition per call, writing to the member's replay.
+    """Steps each member's environment one transition per call, writing to the member's replay.
 
-    Member k's environment starts from ``reset(seed=seeds[k])`` and then continues its
-    own random stream, so its episodes do not depend on its neighbours.
+    The environments are :func:`~torchrl_delight.study.envs.slots.make_slots`' slots,
+    one per member: member k's starts from ``reset(seed=seeds[k])`` and then continues
+    its own random stream, so its episodes do not depend on its neighbours.
     """
 
     def __init__(self, env_id: str, reward_shaping: str = "none", seeds: list[int] = (0,)):
-        self.envs = [make_gym_env(env_id) for _ in seeds]
+        self.envs = make_slots(env_id, len(seeds))
         self.reward_shaping = reward_shaping
         self._seeds = [int(seed) for seed in seeds]
         self._episodes_started = [0] * len(seeds)
         self._in_episode = [False] * len(seeds)
         self._returns = [[0.0, 0.0, 0] for _ in seeds]  # true return, shaped return, length so far
-        obs_size = int(np.prod(self.envs[0].observation_space.shape))
-        self._obs = np.zeros((len(seeds), obs_size), dtype=np.float32)
+        self._obs = np.zeros((len(seeds), self.envs.observation_size), dtype=np.float32)
 
     @property
     def members(self) -> int:
-        return len(self.envs)
+        return len(self._seeds)
 
     def step(self, policy: EpsilonGreedy, replay, active: list[bool]) -> list[EpisodeStats | None]:
         """One transition for every active member; returns the stats of the episodes that ended."""
-        for k, env in enumerate(self.envs):
+        for k, started in enumerate(self._episodes_started):
             if active[k] and not self._in_episode[k]:
-                first = self._episodes_started[k] == 0
-                self._obs[k] = env.reset(seed=self._seeds[k] if first else None)[0]
+                self._obs[k] = self.envs.reset(k, seed=self._seeds[k] if started == 0 else None)
                 self._episodes_started[k] += 1
                 self._in_episode[k] = True
                 self._returns[k] = [0.0, 0.0, 0]
         actions = policy(torch.from_numpy(self._obs), active)
+        stepping = [k for k, on in enumerate(active) if on]
+        next_obs, rewards, terminated, truncated = self.envs.step(
+            np.array(stepping, dtype=np.int64), np.array([actions[k] for k in stepping], dtype=np.int64)
+        )
         shaping = self.reward_shaping
-        ended: list[EpisodeStats | None] = [None] * len(self.envs)
-        for k, env in enumerate(self.envs):
-            if not active[k]:
-                continue
-            next_obs, reward, terminated, truncated, _ = env.step(actions[k])
-            next_obs = next_obs.astype(np.float32, copy=False)
-            learned = reward if shaping == "none" else float(shaped_reward(shaping, reward, next_obs, terminated))
-            replay.add(k, self._obs[k], actions[k], learned, next_obs, terminated, truncated)
+        ended: list[EpisodeStats | None] = [None] * self.members
+        for j, k in enumerate(stepping):
+            reward, done_now = float(rewards[j]), bool(terminated[j] or truncated[j])
+            learned = reward if shaping == "none" else float(shaped_reward(shaping, reward, next_obs[j], terminated[j]))
+            replay.add(k, self._obs[k], actions[k], learned, next_obs[j], bool(terminated[j]), bool(truncated[j]))
             sums = self._returns[k]
-            sums[0] += float(reward)
+            sums[0] += reward
             sums[1] += learned
             sums[2] += 1
-            if terminated or truncated:
+            if done_now:
                 ended[k] = EpisodeStats(*sums)
                 self._in_episode[k] = False
             else:
-                self._obs[k] = next_obs
+                self._obs[k] = next_obs[j]
         return ended
 
     def member_state(self, k: int) -> dict:
         """Taken between member k's episodes (its checkpoints are written there)."""
-        return {"episodes_started": self._episodes_started[k], "env_rng": env_rng_state(self.envs[k])}
+        return {"episodes_started": self._episodes_started[k], "env_rng": self.envs.rng_state(k)}
 
     def load_member_state(self, k: int, state: dict) -> None:
         self._episodes_started[k] = state["episodes_started"]
         self._in_episode[k] = False
-        self.envs[k].reset(seed=0)  # creates the RNG, then it is overwritten
-        set_env_rng_state(self.envs[k], state["env_rng"])
+        self.envs.set_rng_state(k, state["env_rng"])
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        self.envs.close()
 
 
 class TorchRLTransitionRunner:

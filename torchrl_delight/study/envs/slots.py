@@ -30,10 +30,13 @@ class GymSlots:
         return self.envs[slot].reset(seed=seed)[0]
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
-        """Step ``slots`` with ``actions``; returns their observations, rewards, terminated and truncated flags."""
+        """Step ``slots`` with ``actions``; returns their observations, rewards, terminated and truncated flags.
+
+        Rewards keep the environment's float64, as a Gymnasium step gives them.
+        """
         n = len(slots)
         obs = np.empty((n, self.observation_size), dtype=np.float32)
-        reward = np.empty(n, dtype=np.float32)
+        reward = np.empty(n, dtype=np.float64)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
         envs = self.envs
         for j, (slot, action) in enumerate(zip(slots.tolist(), actions.tolist())):
