@@ -66,6 +66,8 @@ class GateSettings:
             return gate
         if not self.group_dims:
             raise ValueError("gate as a list of kinds needs group_dims >= 1 (one kind per group), got group_dims=0")
+        # Which groups use each distinct kind, built once rather than on every call.
+        self._kind_masks = {kind: torch.tensor([k == kind for k in gate]) for kind in dict.fromkeys(gate)}
         return tuple(gate)
 
     def _available_out_keys(self) -> list[str]:
@@ -191,9 +193,9 @@ class GateSettings:
                 f"(its first group_dims={self.group_dims} dimensions)"
             )
         weight = None
-        for kind in dict.fromkeys(kinds):  # each distinct kind once, for the groups that use it
+        for kind, uses in self._kind_masks.items():  # each distinct kind once, for the groups that use it
             part = apply_gate(chi, self._eta, kind, self._threshold)
-            chosen = broadcast_groups(torch.tensor([k == kind for k in kinds]).reshape(groups), chi)
+            chosen = broadcast_groups(uses.to(chi.device).reshape(groups), chi)
             weight = part if weight is None else torch.where(chosen, part, weight)
         return weight
 
