@@ -14,17 +14,7 @@ import torch
 from torch import nn
 from torch.distributions import Categorical
 
-
-def mlp(n_in, hidden, n_out):
-    return nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, n_out))
-
-
-def discounted_returns(rewards, gamma):
-    returns, running = [], 0.0
-    for reward in reversed(rewards):
-        running = reward + gamma * running
-        returns.append(running)
-    return torch.tensor(returns[::-1], dtype=torch.float32)
+from plain_pg import discounted_returns, mlp  # the same networks and returns as the efficient loop
 
 
 def train(env_id="CartPole-v1", episodes=300, seed=0, hidden=128, lr=1e-3, gamma=0.99, eta=1.0):
