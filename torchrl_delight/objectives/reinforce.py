@@ -282,7 +282,6 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         return log_prob, entropy
 
 
-
 def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group_dims: int = 0) -> torch.Tensor:
     if entropy is None:
         groups = mask.shape[:group_dims] if mask is not None else ()

@@ -23,8 +23,9 @@ class StackedMLP(nn.Module):
     """``len(seeds)`` independent Linear-ReLU-Linear networks, evaluated together.
 
     Weights are ``[K, n_in, n_out]`` tensors and a forward is two ``torch.baddbmm``
-    calls, so member ``k``'s output is the same (bitwise, on the CPU) whether it is
-    computed among K members or alone. Member ``k`` is initialised from its own seed,
+    calls, so member ``k``'s output is computed from its own weights only, among K
+    members as alone (to float rounding: CPU kernels may round differently for
+    different K, e.g. on a one-output layer). Member ``k`` is initialised from its own seed,
     as ``nn.Linear`` initialises (uniform in ``+-1/sqrt(fan_in)``), so its start does
     not depend on its neighbours.
 
