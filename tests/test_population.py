@@ -1,6 +1,7 @@
 """Population mode: a sweep's runs trained together, each exactly the algorithm of its solo run."""
 
 import copy
+import os
 from pathlib import Path
 
 import pytest
@@ -208,6 +209,25 @@ def test_groups_are_planned_by_key_and_size_the_costliest_first():
     jobs += [job(f"long{i}", "pg", 100, "Acrobot-v1") for i in range(2)]  # 500 steps an episode, CartPole's 500 too
     groups = [[j["name"] for j in group] for group in plan_groups(jobs, size=3)]
     assert groups == [["dqn0", "dqn1"], ["pg0", "pg1", "pg2"], ["pg3", "pg4"], ["long0", "long1"]]
+    # Enough groups for 4 workers: none is split.
+    assert [[j["name"] for j in group] for group in plan_groups(jobs, size=3, workers=4)] == groups
+    # Fewer groups than workers: the largest are halved until each worker has one.
+    sixteen = [job(f"pg{i}", "pg", 100) for i in range(16)]
+    halves = [[j["name"] for j in group] for group in plan_groups(sixteen, size=16, workers=2)]
+    assert halves == [[f"pg{i}" for i in range(8)], [f"pg{i}" for i in range(8, 16)]]
+    assert [len(g) for g in plan_groups(sixteen, size=16, workers=3)] == [8, 4, 4]
+    assert [len(g) for g in plan_groups(sixteen[:2], size=16, workers=8)] == [1, 1]
+
+
+def test_a_sweep_spreads_its_groups_over_the_joblib_workers():
+    from omegaconf import OmegaConf
+
+    from torchrl_delight.study.population import launcher_workers
+
+    joblib = "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"
+    assert launcher_workers(OmegaConf.create({"_target_": joblib, "n_jobs": 2})) == 2
+    assert launcher_workers(OmegaConf.create({"_target_": joblib, "n_jobs": -1})) == os.cpu_count()
+    assert launcher_workers(OmegaConf.create({"_target_": "hydra._internal.core_plugins.basic_launcher.BasicLauncher"})) == 1
 
 
 def test_runs_that_cannot_share_a_process_go_to_different_groups(tmp_path):

@@ -168,6 +168,28 @@ def test_bad_input_is_refused_before_anything_runs(argv, message):
     assert str(info.value).startswith(message)
 
 
+def test_a_sweep_check_composes_each_structure_once_and_gives_hydras_configs():
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from torchrl_delight.study.cli import _compose, job_configs
+
+    jobs = [
+        [f"method={method}", f"seed={seed}", f"eta={eta}", "episodes=7", "env.lr_policy=0.01", "+experiment=study"]
+        for method in ("dpg", "dqn") for seed in (0, 1) for eta in (0.3, 3)
+    ] + [["env=acrobot", "seed=5", "buffer.prioritized=true", "env.reward_shaping=null"]]
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3", job_name="check"):
+        fast = [OmegaConf.to_container(cfg) for cfg in job_configs(jobs, CONFIG_DIR)]
+        slow = [OmegaConf.to_container(_compose(job, CONFIG_DIR)) for job in jobs]
+    GlobalHydra.instance().clear()
+    for cfg in fast + slow:
+        del cfg["hydra"]["runtime"], cfg["hydra"]["job"], cfg["hydra"]["overrides"]  # what Hydra records of the command
+    assert fast == slow
+    assert [cfg["seed"] for cfg in fast[:4]] == [0, 0, 1, 1] and fast[1]["eta"] == 3 and fast[4]["method"]["name"] == "dqn"
+
+
 def test_checking_a_command_line_imports_no_torch():
     # train.py imports only torch-free modules until a run starts, so a bad value is
     # reported without waiting for torch and TorchRL to load.

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import copy
 import itertools
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.core.override_parser.types import IntervalSweep
+from hydra.core.override_parser.types import IntervalSweep, OverrideType
 from hydra.errors import HydraException, MissingConfigException
-from omegaconf import open_dict
+from omegaconf import OmegaConf, open_dict
 
 from torchrl_delight.study.config import ConfigError, check_run_dir, require_plugin, validate
 
@@ -102,6 +103,53 @@ def _parsed(overrides: list[str]) -> list:
     return parsed
 
 
+def job_configs(jobs: list[list[str]], config_dir: Path):
+    """The config of each job, in order, as Hydra composes it, for checking.
+
+    Needs an initialised Hydra (``initialize_config_dir``). One compose per config
+    structure (:func:`_structure_and_values`); a job's plain values are set on a copy,
+    so what the ``hydra`` node records of the command line (``hydra.overrides``,
+    ``hydra.job``, ``hydra.runtime``) is that of the first job with the structure.
+    """
+    composed = {}
+    for job in jobs:
+        structure, values = _structure_and_values(job, config_dir)
+        if structure not in composed:
+            composed[structure] = _compose(job, config_dir)
+        cfg = copy.deepcopy(composed[structure])
+        for key, value in values:
+            OmegaConf.update(cfg, key, value, merge=False)
+        yield cfg
+
+
+def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list[tuple[str, object]]]:
+    """A job's overrides split into what shapes its config and plain values set on it.
+
+    Jobs of a sweep mostly differ in plain values (``seed=3``, ``eta=0.1``): composing
+    one of them and setting the others' values on a copy gives the configs Hydra
+    would compose (about 70 ms a compose here, over a minute for a large sweep).
+    Config-group choices, ``+``/``~`` overrides and non-scalar values shape the config
+    and are part of the structure; so are the names of the value keys, so a bad key
+    is reported by the compose of the first job that has it.
+    """
+    structure, values = [], []
+    for override in OverridesParser.create().parse_overrides(job):
+        key, value = override.key_or_group, override.value()
+        plain = (
+            override.type == OverrideType.CHANGE
+            and override.package is None
+            and not (config_dir / key).is_dir()
+            and "/" not in key
+            and (value is None or isinstance(value, (bool, int, float, str)))
+        )
+        if plain:
+            values.append((key, value))
+            structure.append(key)
+        else:
+            structure.append(override.input_line)
+    return tuple(structure), values
+
+
 def _check_plugins(overrides: list[str]) -> None:
     """A launcher or sweeper from an extra that is not installed: one line naming the install command."""
     try:
@@ -124,8 +172,7 @@ def check_command_line(argv: list[str], config_dir: Path) -> int:
     try:
         with initialize_config_dir(config_dir=str(config_dir), version_base="1.3", job_name="check"):
             jobs = _sweep_combinations(overrides, config_dir) if multirun else [overrides]
-            for job in jobs:
-                cfg = _compose(job, config_dir)
+            for cfg in job_configs(jobs, config_dir):
                 hydra_cfg = cfg.hydra
                 with open_dict(cfg):
                     del cfg["hydra"]

@@ -65,6 +65,21 @@ class StackedMLP(nn.Module):
         out = torch.baddbmm(self.bias2, hidden, self.weight2)
         return out.reshape(*shape[:-1], out.shape[-1]) if len(shape) < 3 else out
 
+    def acting_forward(self):
+        """A no-grad ``[K, N, n_in] -> [K, N, n_out]`` function for acting, the same arithmetic as :meth:`forward`.
+
+        It reads detached views of the weights, which optimizer steps and checkpoint
+        loads update in place, and skips ``nn.Module``'s call machinery: on the
+        collectors' one-state-per-member calls that machinery costs about as much as the
+        two matrix products.
+        """
+        weight1, bias1, weight2, bias2 = (p.detach() for p in (self.weight1, self.bias1, self.weight2, self.bias2))
+
+        def act(x: torch.Tensor) -> torch.Tensor:
+            return torch.baddbmm(bias2, torch.baddbmm(bias1, x, weight1).relu_(), weight2)
+
+        return act
+
 
 def make_actor(n_obs: int, n_actions: int, hidden: int, seeds: list[int]) -> ProbabilisticActor:
     """A softmax policy over ``n_actions`` for each seed's member; actions are integer indices (``"action"``)."""

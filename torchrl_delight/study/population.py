@@ -17,6 +17,7 @@ directories from there (``population.manifest``, ``population.group``).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -63,18 +64,37 @@ def expected_cost(group: list[dict]) -> float:
     return len(group) * episodes * steps * STEP_COST.get(cfg["method"]["family"], 1.0)
 
 
-def plan_groups(jobs: list[dict], size: int) -> list[list[dict]]:
+def plan_groups(jobs: list[dict], size: int, workers: int = 1) -> list[list[dict]]:
     """Groups of up to ``size`` jobs with equal keys, the costliest first.
 
-    The launcher hands jobs to its workers in order, so starting the long groups
-    first keeps one of them from running alone at the end (ties keep the sweep's
-    order of first appearance).
+    A key's jobs go in groups of ``size`` (the last may be smaller). Where that gives
+    fewer groups than the launcher has ``workers``, the largest groups are split in
+    two until every worker has one (16 runs with ``size=16`` on 2 workers: two groups
+    of 8), so no worker idles while another trains a whole sweep. The launcher hands
+    jobs to its workers in order, so starting the long groups first keeps one of them
+    from running alone at the end (ties keep the sweep's order of first appearance).
     """
     by_key: dict[str, list[dict]] = {}
     for job in jobs:
         by_key.setdefault(job["key"], []).append(job)
     groups = [members[i : i + size] for members in by_key.values() for i in range(0, len(members), size)]
+    while len(groups) < workers and max((len(g) for g in groups), default=0) > 1:
+        largest = max(range(len(groups)), key=lambda i: len(groups[i]))
+        group = groups[largest]
+        groups[largest : largest + 1] = [group[: (len(group) + 1) // 2], group[(len(group) + 1) // 2 :]]
     return sorted(groups, key=expected_cost, reverse=True)
+
+
+def launcher_workers(launcher: DictConfig) -> int:
+    """How many jobs the launcher runs at once: joblib's ``n_jobs`` (-1: every core); 1 for others.
+
+    A SLURM launcher starts each job on its own allocation, so its groups are not split.
+    """
+    n_jobs = launcher.get("n_jobs") if "joblib" in str(launcher.get("_target_", "")) else None
+    if n_jobs is None:
+        return 1
+    n_jobs = int(n_jobs)
+    return (os.cpu_count() or 1) if n_jobs < 0 else max(n_jobs, 1)
 
 
 class GroupingSweeper(BasicSweeper):
@@ -89,7 +109,7 @@ class GroupingSweeper(BasicSweeper):
         if size <= 1:
             return batch
         jobs = [job for job in (self._describe(overrides) for overrides in batch) if job is not None]
-        groups = plan_groups(jobs, size)
+        groups = plan_groups(jobs, size, launcher_workers(self.config.hydra.launcher))
         # Absolute: a launcher may start the group's job in another working directory.
         manifest = (Path(self.config.hydra.sweep.dir) / MANIFEST_DIR / f"batch-{self.batch_index}.json").resolve()
         manifest.parent.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,7 @@
 """Whole-episode collection for the policy-gradient loop, as TorchRL-layout batches.
 
-:class:`FastEpisodeCollector` steps plain Gymnasium environments, calls the policy's
-``nn.Module`` once per step (batched over environments) with no distribution objects,
+:class:`FastEpisodeCollector` steps plain Gymnasium environments, calls the policy
+network once per step (batched over environments) with no distribution objects,
 and builds one TensorDict per batch of episodes instead of one per step.
 :class:`TorchRLEpisodeCollector` uses TorchRL's ``Collector`` and gives batches with
 the same keys and meaning.
@@ -9,10 +9,11 @@ the same keys and meaning.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torch import nn
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
@@ -25,15 +26,66 @@ from torchrl_delight.study.replay import nested_tensordict
 ENV_SEED_STRIDE = 10_000
 
 
+class MemberDraws:
+    """Uniform draws in ``[0, 1)`` for each member from its own NumPy stream, taken in blocks.
+
+    ``Generator.random(n)`` gives the same numbers as ``n`` calls of ``random()``, so
+    drawing a block at a time (one NumPy call, not one per draw) gives every member
+    the draws it would get one at a time, whatever its neighbours consume.
+    """
+
+    def __init__(self, seeds: list[int], block: int = 1024):
+        self._rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._block = block
+        self._draws = np.zeros((len(seeds), block), dtype=np.float32)
+        self._next = np.full(len(seeds), block, dtype=np.int64)  # all used: the first take refills
+        self._room = 0  # draws every member has left, at least
+
+    def take(self, members: np.ndarray, most: int) -> np.ndarray:
+        """One draw for each entry of ``members`` (sorted), member k's in order; at most ``most`` per member."""
+        if self._room < most:
+            self._refill()
+        if most == 1:
+            draws = self._draws[members, self._next[members]]
+            self._next[members] += 1
+        else:
+            # Each entry's rank among its member's entries: how far along its stream it draws.
+            rank = np.arange(len(members)) - np.searchsorted(members, members)
+            draws = self._draws[members, self._next[members] + rank]
+            self._next += np.bincount(members, minlength=len(self._rngs))
+        self._room -= most
+        return draws
+
+    def _refill(self) -> None:
+        for k in range(len(self._rngs)):
+            self._load(k, self._draws[k, self._next[k] :].copy())
+        self._room = self._block
+
+    def _load(self, k: int, pending: np.ndarray) -> None:
+        fresh = self._rngs[k].random(self._block - len(pending)).astype(np.float32)
+        self._draws[k] = np.concatenate([pending, fresh])
+        self._next[k] = 0
+
+    def member_state(self, k: int) -> dict:
+        return {"rng": self._rngs[k].bit_generator.state, "pending": self._draws[k, self._next[k] :].tolist()}
+
+    def load_member_state(self, k: int, state: dict) -> None:
+        self._rngs[k].bit_generator.state = state["rng"]
+        self._load(k, np.array(state.get("pending", []), dtype=np.float32))
+        self._room = 0  # the others' blocks are as they were; the next take refills them all
+
+
 class FastEpisodeCollector:
     """Runs each member's ``n_envs`` Gymnasium environments to the end of one episode each.
 
     A population's members (one per seed) are stepped side by side: one policy call
     per step for all of them (``logits`` maps ``[K, n_envs, obs]`` to
     ``[K, n_envs, actions]``, as :class:`~torchrl_delight.study.modules.StackedMLP`
-    does), one Gymnasium environment step per live episode. Each member draws its
-    actions from its own random stream (seeded by its seed) and its environments from
-    their own seeds, so a member's episodes do not depend on its neighbours.
+    and its ``acting_forward()`` do; it is called under ``torch.no_grad``), one
+    environment step per live episode (:func:`~torchrl_delight.study.envs.slots.make_slots`).
+    Each member draws its actions from its own random stream (seeded by its seed) and
+    its environments from their own seeds, so a member's episodes do not depend on its
+    neighbours.
 
     :meth:`collect` returns a ``[K, T]`` batch in TorchRL's layout, each member's
     episodes concatenated along time (``traj_format="cat"``) and padded to the
@@ -47,7 +99,7 @@ class FastEpisodeCollector:
     def __init__(
         self,
         env_id: str,
-        logits: nn.Module,
+        logits: Callable[[torch.Tensor], torch.Tensor],
         seeds: list[int],
         n_envs: int = 1,
         reward_shaping: str = "none",
@@ -55,20 +107,23 @@ class FastEpisodeCollector:
     ):
         self.deterministic = deterministic
         self.n_envs = n_envs
-        self.envs = make_slots(env_id, len(seeds) * n_envs)  # member k's environment i is slot k * n_envs + i
+        n_slots = len(seeds) * n_envs
+        self.envs = make_slots(env_id, n_slots)  # member k's environment i is slot k * n_envs + i
         self.logits = logits
         self.reward_shaping = reward_shaping
         self._reset_seeds = [[seed + ENV_SEED_STRIDE * i for i in range(n_envs)] for seed in seeds]
-        self._action_rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._draws = MemberDraws(seeds)
         self._episodes_started = [0] * len(seeds)
         max_steps = self.envs.max_episode_steps or 100_000
-        shape = (len(seeds), n_envs, max_steps)
-        self._obs = np.zeros((*shape[:2], max_steps + 1, self.envs.observation_size), dtype=np.float32)
-        self._action = np.zeros(shape, dtype=np.int64)
-        self._reward = np.zeros(shape, dtype=np.float32)
-        self._true_reward = np.zeros(shape, dtype=np.float32)
-        self._terminated = np.zeros(shape, dtype=np.bool_)
-        self._truncated = np.zeros(shape, dtype=np.bool_)
+        # Time-major: step t of every slot's episode is row t (all a batch's episodes start together).
+        self._obs = np.zeros((max_steps + 1, n_slots, self.envs.observation_size), dtype=np.float32)
+        self._action = np.zeros((max_steps, n_slots), dtype=np.int64)
+        self._true_reward = np.zeros((max_steps, n_slots), dtype=np.float32)
+        # Without shaping the reward learned from is the true one: one array serves both.
+        self._reward = self._true_reward if reward_shaping == "none" else np.zeros_like(self._true_reward)
+        # An episode's steps before its last are neither terminal nor truncated: only its last step's flags are kept.
+        self._terminated = np.zeros(n_slots, dtype=np.bool_)
+        self._truncated = np.zeros(n_slots, dtype=np.bool_)
 
     @property
     def members(self) -> int:
@@ -79,37 +134,27 @@ class FastEpisodeCollector:
         counts = [_episode_count(n, self.n_envs, allow_zero=True) for n in counts]
         if len(counts) != self.members:
             raise ValueError(f"counts must give one number per member ({self.members}), got {len(counts)}")
-        n_envs = self.n_envs
-        for k, n in enumerate(counts):
-            first = self._episodes_started[k] == 0 and n > 0
-            for i in range(n):
-                self._obs[k, i, 0] = self.envs.reset(k * n_envs + i, seed=self._reset_seeds[k][i] if first else None)
-            if first:  # the environments this batch leaves idle are seeded too, for the batches after it
-                for i in range(n, n_envs):
-                    self.envs.reset(k * n_envs + i, seed=self._reset_seeds[k][i])
-        lengths = np.zeros((self.members, n_envs), dtype=np.int64)
-        # The live episodes, as (member, environment) index arrays, in member then environment order.
-        live_k = np.array([k for k, n in enumerate(counts) for _ in range(n)], dtype=np.int64)
-        live_i = np.array([i for n in counts for i in range(n)], dtype=np.int64)
-        members, slots = np.arange(self.members)[:, None], np.arange(n_envs)[None, :]
+        live = self._start_episodes(counts)  # the live episodes' slots, member by member
+        lengths = np.zeros(self._obs.shape[1], dtype=np.int64)
         shaping = self.reward_shaping
-        while len(live_k):
-            current = torch.from_numpy(self._obs[members, slots, lengths])
-            actions = self._actions(current, live_k, live_i)
-            obs, reward, terminated, truncated = self.envs.step(live_k * n_envs + live_i, actions)
-            t = lengths[live_k, live_i]
-            self._obs[live_k, live_i, t + 1] = obs
-            self._action[live_k, live_i, t] = actions
-            self._true_reward[live_k, live_i, t] = reward
-            self._reward[live_k, live_i, t] = reward if shaping == "none" else shaped_reward(shaping, reward, obs, terminated)
-            self._terminated[live_k, live_i, t] = terminated
-            self._truncated[live_k, live_i, t] = truncated
-            lengths[live_k, live_i] = t + 1
-            going_on = ~(terminated | truncated)
-            live_k, live_i = live_k[going_on], live_i[going_on]
+        t = 0
+        with torch.no_grad():
+            while len(live):
+                actions = self._actions(self._obs[t], live)
+                obs, reward, terminated, truncated = self.envs.step(live, actions)
+                self._obs[t + 1, live] = obs
+                self._action[t, live] = actions
+                self._true_reward[t, live] = reward
+                if shaping != "none":
+                    self._reward[t, live] = shaped_reward(shaping, reward, obs, terminated)
+                self._terminated[live] = terminated
+                self._truncated[live] = truncated
+                lengths[live] = t = t + 1
+                live = live[~(terminated | truncated)]
+        lengths = lengths.reshape(self.members, self.n_envs)
         batch = self._as_tensordict(counts, lengths)
         stats = [
-            [EpisodeStats(float(self._true_reward[k, i, :n].sum()), float(self._reward[k, i, :n].sum()), int(n))
+            [EpisodeStats(float(self._true_reward[:n, k * self.n_envs + i].sum()), float(self._reward[:n, k * self.n_envs + i].sum()), int(n))
              for i, n in enumerate(lengths[k, : counts[k]])]
             for k in range(self.members)
         ]
@@ -117,18 +162,28 @@ class FastEpisodeCollector:
             self._episodes_started[k] += n
         return batch, stats
 
-    def _actions(self, observation: torch.Tensor, live_k: np.ndarray, live_i: np.ndarray) -> np.ndarray:
-        """The live episodes' actions, from one policy call; member k's draws come from its own stream."""
-        with torch.no_grad():
-            logits = self.logits(observation)
-            if self.deterministic:
-                return logits.argmax(-1).numpy()[live_k, live_i]
-            cumulative = logits.softmax(-1).cumsum(-1).numpy()[live_k, live_i]
-        # One draw per live episode, member k's from its stream in environment order.
-        uniform = np.array([self._action_rngs[k].random() for k in live_k.tolist()], dtype=np.float32)
+    def _start_episodes(self, counts: list[int]) -> np.ndarray:
+        n_envs = self.n_envs
+        for k, n in enumerate(counts):
+            first = self._episodes_started[k] == 0 and n > 0
+            for i in range(n):
+                self._obs[0, k * n_envs + i] = self.envs.reset(k * n_envs + i, seed=self._reset_seeds[k][i] if first else None)
+            if first:  # the environments this batch leaves idle are seeded too, for the batches after it
+                for i in range(n, n_envs):
+                    self.envs.reset(k * n_envs + i, seed=self._reset_seeds[k][i])
+        return np.array([k * n_envs + i for k, n in enumerate(counts) for i in range(n)], dtype=np.int64)
+
+    def _actions(self, observation: np.ndarray, live: np.ndarray) -> np.ndarray:
+        """The live slots' actions from one policy call (every slot's ``observation``); member k's draws come from its stream."""
+        logits = self.logits(torch.from_numpy(observation).view(self.members, self.n_envs, -1))
+        n_actions = logits.shape[-1]
+        if self.deterministic:
+            return logits.argmax(-1).view(-1).numpy()[live]
+        cumulative = logits.softmax(-1).cumsum(-1).view(-1, n_actions).numpy()[live]
+        uniform = self._draws.take(live // self.n_envs if self.n_envs > 1 else live, self.n_envs)
         # Inverse-CDF sampling: the first action whose cumulative probability exceeds u.
         index = (cumulative < uniform[:, None]).sum(-1)
-        return np.minimum(index, cumulative.shape[-1] - 1)
+        return np.minimum(index, n_actions - 1)
 
     def _as_tensordict(self, counts: list[int], lengths: np.ndarray) -> TensorDictBase:
         horizon = max(max(int(lengths[k, :n].sum()) for k, n in enumerate(counts)), 1)
@@ -146,15 +201,16 @@ class FastEpisodeCollector:
         for k, n in enumerate(counts):
             start = 0
             for i in range(n):
-                length = int(lengths[k, i])
+                slot, length = k * self.n_envs + i, int(lengths[k, i])
                 span = slice(start, start + length)
-                observation[k, span] = self._obs[k, i, :length]
-                next_observation[k, span] = self._obs[k, i, 1 : length + 1]
-                action[k, span] = self._action[k, i, :length]
-                reward[k, span, 0] = self._reward[k, i, :length]
-                true_reward[k, span, 0] = self._true_reward[k, i, :length]
-                terminated[k, span, 0] = self._terminated[k, i, :length]
-                truncated[k, span, 0] = self._truncated[k, i, :length]
+                observation[k, span] = self._obs[:length, slot]
+                next_observation[k, span] = self._obs[1 : length + 1, slot]
+                action[k, span] = self._action[:length, slot]
+                reward[k, span, 0] = self._reward[:length, slot]
+                true_reward[k, span, 0] = self._true_reward[:length, slot]
+                terminated[k, span, 0] = False
+                terminated[k, start + length - 1, 0] = self._terminated[slot]
+                truncated[k, start + length - 1, 0] = self._truncated[slot]
                 mask[k, span] = True
                 traj_ids[k, span] = self._episodes_started[k] + i
                 start += length
@@ -184,14 +240,14 @@ class FastEpisodeCollector:
         return {
             "episodes_started": self._episodes_started[k],
             "env_rng": [self.envs.rng_state(slot) for slot in slots],
-            "action_rng": self._action_rngs[k].bit_generator.state,
+            "action_draws": self._draws.member_state(k),
         }
 
     def load_member_state(self, k: int, state: dict) -> None:
         self._episodes_started[k] = state["episodes_started"]
         for slot, rng in zip(range(k * self.n_envs, (k + 1) * self.n_envs), state["env_rng"]):
             self.envs.set_rng_state(slot, rng)
-        self._action_rngs[k].bit_generator.state = state["action_rng"]
+        self._draws.load_member_state(k, state["action_draws"])
 
     def close(self) -> None:
         self.envs.close()

@@ -9,9 +9,10 @@ every slot), one Gymnasium environment per slot otherwise.
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
-from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 from gymnasium.utils import seeding
 
 from torchrl_delight.study.envs.tasks import env_rng_state, make_gym_env, set_env_rng_state
@@ -56,39 +57,59 @@ class GymSlots:
 
 
 class CartPoleSlots:
-    """CartPole-v1 slots stepped by one call of Gymnasium's ``CartPoleVectorEnv``.
+    """CartPole-v1 slots whose dynamics are computed for every slot at once, as NumPy arrays.
 
-    The vector environment computes every slot's dynamics, rewards and flags; the
-    resets are done here, each slot drawing its start state from its own stream as
-    a CartPole-v1 environment does (``uniform(-0.05, 0.05)`` for the four state
-    variables from ``np_random`` seeded by the reset's seed), so a slot's episodes
-    are a Gymnasium CartPole-v1's (``tests/test_collectors.py`` checks trajectories).
-    Slots not stepped are advanced by the vector environment anyway and restarted
-    before their next episode.
+    The physics are CartPole-v1's (Barto, Sutton and Anderson 1983, Euler steps of 0.02
+    s; the same float64 operations in the same order as Gymnasium's ``CartPoleEnv`` and
+    ``CartPoleVectorEnv``), so a slot's episodes are bitwise a Gymnasium CartPole-v1's
+    (``tests/test_collectors.py`` checks trajectories). Each slot draws its start state
+    from its own stream as CartPole-v1 does (``uniform(-0.05, 0.05)`` for the four state
+    variables from ``np_random`` seeded by the reset's seed). Slots not stepped are
+    advanced anyway and restarted before their next episode.
     """
 
+    GRAVITY, MASS_CART, MASS_POLE, HALF_LENGTH, FORCE, TAU = 9.8, 1.0, 0.1, 0.5, 10.0, 0.02
+    X_LIMIT, THETA_LIMIT = 2.4, 12 * 2 * math.pi / 360
+    _TOTAL_MASS, _POLE_MOMENT = MASS_POLE + MASS_CART, MASS_POLE * HALF_LENGTH
+    _FORCES = np.array([-FORCE, FORCE])  # action 0 pushes left, 1 right
+
     def __init__(self, n_slots: int):
-        spec = gym.spec("CartPole-v1")
-        self.max_episode_steps = spec.max_episode_steps
+        self.max_episode_steps = gym.spec("CartPole-v1").max_episode_steps
         self.observation_size = 4
-        self.env = CartPoleVectorEnv(num_envs=n_slots, max_episode_steps=self.max_episode_steps)
-        self.env.reset(seed=0)  # sets up its arrays; every slot is restarted by reset() before use
+        self.state = np.zeros((4, n_slots))  # x, x_dot, theta, theta_dot
+        self.steps = np.zeros(n_slots, dtype=np.int64)
         self._rngs = [None] * n_slots
-        self._actions = np.zeros(n_slots, dtype=np.int64)
+        self._force = np.zeros(n_slots)
+        self._rates = np.zeros((4, n_slots))
+        self._rewards = np.ones(n_slots)  # 1 for every step, the last included
+        self._rewards.flags.writeable = False
 
     def reset(self, slot: int, seed: int | None = None) -> np.ndarray:
         if seed is not None or self._rngs[slot] is None:
             self._rngs[slot], _ = seeding.np_random(seed)
-        env = self.env
-        env.state[:, slot] = self._rngs[slot].uniform(low=-0.05, high=0.05, size=(4,))
-        env.steps[slot] = 0
-        env.prev_done[slot] = False
-        return env.state[:, slot].astype(np.float32)
+        self.state[:, slot] = self._rngs[slot].uniform(low=-0.05, high=0.05, size=(4,))
+        self.steps[slot] = 0
+        return self.state[:, slot].astype(np.float32)
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
-        self._actions[slots] = actions
-        obs, reward, terminated, truncated, _ = self.env.step(self._actions)
-        return obs[slots], reward[slots], terminated[slots], truncated[slots]
+        self._force[slots] = self._FORCES[actions]
+        x, x_dot, theta, theta_dot = self.state
+        cos, sin = np.cos(theta), np.sin(theta)
+        temp = (self._force + self._POLE_MOMENT * np.square(theta_dot) * sin) / self._TOTAL_MASS
+        theta_acc = (self.GRAVITY * sin - cos * temp) / (
+            self.HALF_LENGTH * (4.0 / 3.0 - self.MASS_POLE * np.square(cos) / self._TOTAL_MASS)
+        )
+        x_acc = temp - self._POLE_MOMENT * theta_acc * cos / self._TOTAL_MASS
+        # Euler: every variable moves by TAU times its rate before this step.
+        rates = self._rates
+        rates[0], rates[1], rates[2], rates[3] = x_dot, x_acc, theta_dot, theta_acc
+        rates *= self.TAU
+        self.state += rates
+        self.steps += 1
+        state = self.state[:, slots]
+        terminated = (np.abs(state[0]) > self.X_LIMIT) | (np.abs(state[2]) > self.THETA_LIMIT)
+        truncated = self.steps[slots] >= self.max_episode_steps
+        return state.T.astype(np.float32), self._rewards[: len(slots)], terminated, truncated
 
     def rng_state(self, slot: int) -> dict:
         return self._rngs[slot].bit_generator.state
@@ -98,7 +119,7 @@ class CartPoleSlots:
         self._rngs[slot].bit_generator.state = state
 
     def close(self) -> None:
-        self.env.close()
+        pass
 
 
 # One CartPoleVectorEnv step cost about 55 us here whatever the number of slots, one

@@ -25,7 +25,7 @@ def make_collector(cfgs: list[DictConfig], actor):
         (cfg,) = cfgs  # solo runs only (checked with the config)
         return TorchRLEpisodeCollector(cfg.env.id, actor, cfg.episodes_per_batch, cfg.env.reward_shaping, cfg.seed)
     seeds = [cfg.seed for cfg in cfgs]
-    return FastEpisodeCollector(first.env.id, logits_module(actor), seeds, first.episodes_per_batch, first.env.reward_shaping)
+    return FastEpisodeCollector(first.env.id, logits_module(actor).acting_forward(), seeds, first.episodes_per_batch, first.env.reward_shaping)
 
 
 def update(loss, optimizer, batch, active: list[bool]) -> list[dict]:
