@@ -2,9 +2,9 @@
 
 Each slot is one environment with its own random stream (seeded by its own seed on its
 first reset), so what happens in a slot does not depend on the other slots.
-:func:`make_slots` picks the cheapest way to step a task's slots: Gymnasium's
-NumPy-vectorised ``CartPoleVectorEnv`` for 8 or more CartPole-v1 slots (one call steps
-every slot), one Gymnasium environment per slot otherwise.
+:func:`make_slots` picks the cheapest way to step a task's slots: CartPole-v1's
+dynamics as NumPy arrays for 3 or more CartPole-v1 slots (one set of array operations
+steps every slot), one Gymnasium environment per slot otherwise.
 """
 
 from __future__ import annotations
@@ -122,9 +122,9 @@ class CartPoleSlots:
         pass
 
 
-# One CartPoleVectorEnv step cost about 55 us here whatever the number of slots, one
-# Gymnasium CartPole step about 12 us: the vector environment pays from about 5 slots on.
-VECTOR_CARTPOLE_FROM = 8
+# Measured here (a reset every 8 steps): CartPoleSlots 17 us a step for 1 slot, 21 for
+# 4, 36 for 16; one Gymnasium CartPole per slot 9 us a slot. The arrays pay from 3 slots.
+VECTOR_CARTPOLE_FROM = 3
 
 
 def make_slots(env_id: str, n_slots: int):
