@@ -2,8 +2,9 @@
 
 ``python train.py -m <sweep> population.size=N`` expands the sweep as Hydra's basic
 sweeper does, then groups runs that can share a process (same everything but the
-:data:`MEMBER_KEYS`) into groups of up to N, and launches one job per group with the
-configured launcher (joblib workers locally, one SLURM job each under submitit).
+:data:`MEMBER_KEYS`) into groups of up to N (split further where there are fewer
+groups than joblib workers: :func:`plan_groups`), and launches one job per group with
+the configured launcher (joblib workers locally, one SLURM job each under submitit).
 A group's job trains its members side by side, each in the run directory it would
 have had as a job of its own (``population.size`` is not part of that name), so a
 rerun finds finished runs and skips them, and the report reads population and solo
