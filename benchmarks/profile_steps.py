@@ -52,7 +52,7 @@ def timed(owner, name: str, label: str):
 def instrument() -> None:
     timed(gymnasium.wrappers.TimeLimit, "step", "env.step (Gymnasium)")
     timed(gymnasium.wrappers.TimeLimit, "reset", "env.reset")
-    timed(slots.CartPoleSlots, "step", "env.step (CartPoleVectorEnv slots)")
+    timed(slots.CartPoleSlots, "step", "env.step (CartPole slots, NumPy dynamics)")
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
     timed(replay.TransitionBuffer, "add", "replay add")
@@ -62,13 +62,12 @@ def instrument() -> None:
     timed(torch.Tensor, "backward", "backward")
     timed(optim.MemberAdam, "step", "Adam step")
     timed(runlog.MetricsLog, "log", "metrics.csv row")
-    # policy forward inside the episode collector
+    # policy forward inside the episode collector: the function it acts with
     original = collectors.FastEpisodeCollector.collect
 
     def collect(self, *args, **kwargs):
-        logits = self.logits
-        if not getattr(logits, "_timed", False):
-            forward = logits.forward
+        if not getattr(self, "_timed", False):
+            forward = self.logits
 
             def timed_forward(*args, **kwargs):
                 start = time.perf_counter()
@@ -77,7 +76,7 @@ def instrument() -> None:
                 finally:
                     SPENT["policy forward (logits)"] += time.perf_counter() - start
 
-            logits.forward, logits._timed = timed_forward, True
+            self.logits, self._timed = timed_forward, True
         return original(self, *args, **kwargs)
 
     collectors.FastEpisodeCollector.collect = collect

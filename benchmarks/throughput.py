@@ -124,7 +124,7 @@ def process_rate(budget: dict, family: str, ours: bool, run_dir: Path) -> float:
 def machine() -> dict:
     model = platform.processor()
     try:
-        model = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
+        model = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
     import torchrl
