@@ -75,6 +75,32 @@ def test_diagnostics_means_respect_mask():
     torch.testing.assert_close(stats["surprisal_mean"], torch.tensor(2.0))
 
 
+def test_the_gates_spread_and_its_correlation_with_surprisal_are_the_masked_batchs():
+    generator = torch.Generator().manual_seed(0)
+    ell = torch.rand(2, 50, generator=generator) * 4
+    weight = torch.sigmoid(torch.randn(2, 50, generator=generator) + ell)  # follows the surprisal, with noise
+    mask = torch.rand(2, 50, generator=generator) < 0.8
+    stats = gate_diagnostics(weight, weight * ell, ell, mask=mask, group_dims=1)
+    for k in range(2):
+        w, l = weight[k][mask[k]].double(), ell[k][mask[k]].double()
+        torch.testing.assert_close(stats["gate_std"][k].double(), w.std(correction=0), rtol=1e-5, atol=1e-7)
+        expected = torch.corrcoef(torch.stack([w, l]))[0, 1]
+        torch.testing.assert_close(stats["gate_surprisal_corr"][k].double(), expected, rtol=1e-5, atol=1e-6)
+    assert (stats["gate_surprisal_corr"] > 0.3).all()
+    # Shuffling which weight goes with which surprisal keeps the spread and breaks the link.
+    shuffled = gate_diagnostics(weight[0][torch.randperm(50, generator=generator)], weight[0], ell[0])
+    torch.testing.assert_close(shuffled["gate_std"], gate_diagnostics(weight[0], weight[0], ell[0])["gate_std"])
+    assert abs(float(shuffled["gate_surprisal_corr"])) < abs(float(stats["gate_surprisal_corr"][0]))
+
+
+def test_a_constant_gate_has_no_spread_and_no_correlation():
+    ell = torch.tensor([0.1, 2.0, 5.0, 0.7])
+    stats = gate_diagnostics(torch.ones(4), ell, ell)  # the ungated baseline: w = 1 everywhere
+    assert stats["gate_std"] == 0 and stats["gate_surprisal_corr"] == 0
+    stats = gate_diagnostics(torch.sigmoid(ell), ell, torch.full((4,), 0.3))  # one surprisal for all terms
+    assert stats["gate_std"] > 0 and stats["gate_surprisal_corr"] == 0
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [

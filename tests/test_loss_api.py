@@ -10,7 +10,9 @@ from torchrl.objectives import DQNLoss, ReinforceLoss
 from helpers import critic, discrete_actor, q_actor, transitions
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 
-REINFORCE_DIAGNOSTICS = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy"]
+REINFORCE_DIAGNOSTICS = [
+    "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
+]
 DQN_DIAGNOSTICS = [*REINFORCE_DIAGNOSTICS, "td_error_abs_mean"]
 
 

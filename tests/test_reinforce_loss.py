@@ -257,7 +257,7 @@ def test_called_with_plain_tensors_returns_out_keys_in_order():
         next_done=batch["next", "done"],
         next_terminated=batch["next", "terminated"],
     )
-    assert len(result) == len(loss.out_keys) == 7
+    assert len(result) == len(loss.out_keys) == 9
     assert isinstance(loss(batch), TensorDict)
 
 
@@ -268,7 +268,7 @@ def test_diagnostics_off_returns_only_the_losses_and_the_same_values():
     without.diagnostics = False
     out_with, out_without = with_diagnostics(batch.clone()), without(batch.clone())
     assert list(out_without.keys()) == without.out_keys == ["loss_actor", "loss_value"]
-    assert len(with_diagnostics.out_keys) == 7 and set(with_diagnostics.out_keys) <= set(out_with.keys())
+    assert len(with_diagnostics.out_keys) == 9 and set(with_diagnostics.out_keys) <= set(out_with.keys())
     for key in without.out_keys:
         torch.testing.assert_close(out_with[key], out_without[key])
 

@@ -134,12 +134,41 @@ def gate_diagnostics(
     group_dims: int = 0,
     **extra: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
-    """Detached batch means of a gated update, for logging beside the losses.
+    """Detached batch statistics of a gated update, for logging beside the losses.
 
-    ``extra`` per-sample tensors (shaped like ``weight``) are averaged the same way,
-    under their own names, in the same single reduction. With ``group_dims=g`` each
-    mean has shape ``weight.shape[:g]``, one per group.
+    ``gate_mean``, ``gate_kept_fraction`` (share of terms with ``w > 1/2``),
+    ``gate_std`` (the spread of ``w``), ``gate_surprisal_corr`` (Pearson's correlation
+    of ``w`` with the surprisal ``l``: how much a term's weight follows its own
+    action's rarity; 0 where either is constant), ``delight_mean`` and
+    ``surprisal_mean``. ``extra`` per-sample tensors (shaped like ``weight``) are
+    averaged the same way, under their own names, in the same single reduction. With
+    ``group_dims=g`` each statistic has shape ``weight.shape[:g]``, one per group.
     """
-    names = ["gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", *extra]
-    columns = torch.stack([weight, (weight > 0.5).to(weight.dtype), chi, surprisal, *extra.values()]).detach()
-    return dict(zip(names, masked_mean(columns, mask, group_dims + 1).unbind()))
+    dtype = weight.dtype
+    # float64 for the moments: the variances are differences of nearly equal means.
+    weight, chi, surprisal = (x.detach().to(torch.float64) for x in (weight, chi, surprisal))
+    columns = [weight, (weight > 0.5).to(weight.dtype), chi, surprisal, weight * weight, surprisal * surprisal,
+               weight * surprisal, *(value.detach().to(torch.float64) for value in extra.values())]
+    means = masked_mean(torch.stack(columns), mask, group_dims + 1).unbind()
+    gate_mean, kept, delight_mean, surprisal_mean, gate_sq, surprisal_sq, product = means[:7]
+    gate_var, surprisal_var = _variance(gate_sq, gate_mean), _variance(surprisal_sq, surprisal_mean)
+    spread = gate_var * surprisal_var
+    correlation = torch.where(
+        spread > 0, (product - gate_mean * surprisal_mean) / spread.sqrt().clamp_min(1e-300), torch.zeros_like(spread)
+    )
+    out = {
+        "gate_mean": gate_mean,
+        "gate_kept_fraction": kept,
+        "gate_std": gate_var.sqrt(),
+        "gate_surprisal_corr": correlation.clamp(-1, 1),
+        "delight_mean": delight_mean,
+        "surprisal_mean": surprisal_mean,
+        **dict(zip(extra, means[7:])),
+    }
+    return {name: value.to(dtype) for name, value in out.items()}
+
+
+def _variance(mean_square: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+    """``E[x^2] - E[x]^2``, and 0 where that is at the rounding level of ``E[x^2]`` (a constant ``x``)."""
+    variance = mean_square - mean.square()
+    return torch.where(variance > 1e-12 * mean_square, variance, torch.zeros_like(variance))

@@ -8,7 +8,9 @@ from tensordict.utils import unravel_key_list
 
 from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean
 
-DIAGNOSTIC_KEYS = ("gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy")
+DIAGNOSTIC_KEYS = (
+    "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
+)
 
 
 class GateSettings:

@@ -60,7 +60,8 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             (``double_dqn``, ``delay_value``, ``action_space``, ``loss_function``, ...).
 
     The output holds ``loss`` (the key ``DQNLoss`` uses) and detached diagnostics:
-    ``gate_mean``, ``gate_kept_fraction``, ``delight_mean``, ``surprisal_mean``,
+    ``gate_mean``, ``gate_kept_fraction``, ``gate_std``, ``gate_surprisal_corr``,
+    ``delight_mean``, ``surprisal_mean`` (see :func:`~torchrl_delight.gate.gate_diagnostics`),
     ``entropy`` (of the softmax over Q-values) and ``td_error_abs_mean``.
 
     For the usual value network (a ``QValueActor`` around one ``nn.Module`` that

@@ -73,8 +73,9 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
 
     The output holds ``loss_actor`` and ``loss_value`` as ``ReinforceLoss`` does,
     and detached diagnostics: ``gate_mean``, ``gate_kept_fraction`` (share of
-    terms with ``w > 1/2``), ``delight_mean``, ``surprisal_mean`` and ``entropy``
-    (mean policy entropy on the batch; NaN where the distribution has none).
+    terms with ``w > 1/2``), ``gate_std`` and ``gate_surprisal_corr`` (the spread of
+    ``w`` and its correlation with ``l``), ``delight_mean``, ``surprisal_mean`` and
+    ``entropy`` (mean policy entropy on the batch; NaN where the distribution has none).
 
     Examples:
         >>> import torch
@@ -101,7 +102,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         ... }, [batch])
         >>> out = loss(data)
         >>> sorted(out.keys())
-        ['delight_mean', 'entropy', 'gate_kept_fraction', 'gate_mean', 'loss_actor', 'loss_value', 'surprisal_mean']
+        ['delight_mean', 'entropy', 'gate_kept_fraction', 'gate_mean', 'gate_std', 'gate_surprisal_corr', 'loss_actor', 'loss_value', 'surprisal_mean']
         >>> (out["loss_actor"] + out["loss_value"]).backward()
     """
 

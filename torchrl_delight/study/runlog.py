@@ -25,7 +25,7 @@ WINDOW = 50  # the study's mean_50
 # Columns every run writes, in this order; a method's extra columns follow.
 BASE_COLUMNS = [
     "episode", "env_steps", "return", "shaped_return", "length", "mean50_return", "mean50_length",
-    "gate_mean", "gate_kept_fraction", "delight_mean", "surprisal_mean", "entropy",
+    "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
 ]
 SUMMARY_KEYS = [
     "env", "method", "eta", "seed", "episodes", "env_steps", "wall_seconds", "final_mean50_return",
