@@ -143,7 +143,7 @@ def test_a_failing_job_does_not_stop_the_others(tmp_path):
 
 BAD_INPUTS = [
     (["env=pong"], "env='pong' is not allowed: choose one of acrobot, cartpole, lunarlander, mountaincar"),
-    (["method=ppo"], "method='ppo' is not allowed: choose one of delight_dqn, dpg, dqn, reinforce"),
+    (["method=ppo"], "method='ppo' is not allowed: choose one of delight_dqn, dpg, dpg_shuffled, dqn, reinforce, reinforce_entropy"),
     (["eta=0"], "eta=0 is not allowed: must be a finite positive number"),
     (["eta=-1"], "eta=-1 is not allowed: must be a finite positive number"),
     (["eta=inf"], "eta=inf is not allowed: must be a finite positive number"),
@@ -156,6 +156,10 @@ BAD_INPUTS = [
     (["env=mountaincar", "env.reward_shaping=height"], "env.reward_shaping='height' is not allowed: choose one of none, speed, speed_height, speed_height_goal"),
     (["method=dqn", "method.diagnostics_every=0"], "method.diagnostics_every=0 is not allowed: must be a positive integer"),
     (["optim.fused=maybe"], "optim.fused='maybe' is not allowed: choose one of true, false"),
+    (["method.surprisal_pairing=random"], "method.surprisal_pairing='random' is not allowed: choose one of own, shuffled"),
+    (["method.entropy_bonus=yes"], "method.entropy_bonus='yes' is not allowed: choose one of none, matched"),
+    (["method.temperature=scaled"], "method.temperature='scaled' is not allowed: choose one of absolute, relative"),
+    (["method=dqn", "method.temperature_floor=0"], "method.temperature_floor=0 is not allowed: must be a finite positive number"),
     (["-m", "seed=0,1", "eta=1,-2"], "eta=-2 is not allowed: must be a finite positive number"),
     (["-m", "hydra.sweep.subdir=a=b"], "'hydra.sweep.subdir=a=b' is not a valid override: mismatched input '='"),
 ]

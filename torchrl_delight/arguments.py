@@ -10,6 +10,7 @@ import math
 from numbers import Real
 
 GATE_KINDS = ("sigmoid", "hard", "none")
+TEMPERATURES = ("absolute", "relative")
 
 
 def check_gate_arguments(
@@ -18,6 +19,8 @@ def check_gate_arguments(
     gate="sigmoid",
     threshold=0.0,
     surprisal_clip=None,
+    temperature="absolute",
+    temperature_floor=1e-6,
 ) -> None:
     """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed.
 
@@ -39,6 +42,10 @@ def check_gate_arguments(
         raise ValueError(
             f"surprisal_clip must be None or a finite positive number, got {surprisal_clip!r}"
         )
+    if not isinstance(temperature, str) or temperature not in TEMPERATURES:
+        raise ValueError(f"temperature must be one of {', '.join(TEMPERATURES)}; got {temperature!r}")
+    if not (is_real_number(temperature_floor) and math.isfinite(temperature_floor) and temperature_floor > 0):
+        raise ValueError(f"temperature_floor must be a finite positive number, got {temperature_floor!r}")
 
 
 def _is_tensor(value) -> bool:

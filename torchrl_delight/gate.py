@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrl_delight.arguments import GATE_KINDS, check_gate_arguments  # noqa: F401 (part of this module's API)
+from torchrl_delight.arguments import GATE_KINDS, TEMPERATURES, check_gate_arguments  # noqa: F401 (part of this module's API)
 
 
 def surprisal(log_prob: torch.Tensor, clip: float | None = None) -> torch.Tensor:
@@ -89,6 +89,70 @@ def apply_gate(chi: torch.Tensor, eta, kind: str, threshold) -> torch.Tensor:
         return torch.sigmoid(chi / eta)
     # torch.sigmoid maps +-inf to 1/0, so an overflowing ratio stays finite.
     return torch.sigmoid((chi - threshold) / eta)
+
+
+def relative_temperature(
+    chi: torch.Tensor,
+    eta: float | torch.Tensor = 1.0,
+    mask: torch.Tensor | None = None,
+    group_dims: int = 0,
+    floor: float = 1e-6,
+) -> torch.Tensor:
+    """A scale-free temperature: ``eta * max(median |chi|, floor)`` over the batch, detached.
+
+    The gate ``sigmoid(chi / eta)`` depends on the scale of ``chi = A * l``, which moves
+    with each task's rewards; measured in units of the batch's own median ``|chi|``, eta
+    means the same on every task: ``eta = 1`` puts the median term at ``sigmoid(+-1)``,
+    whatever the rewards. Scaling every advantage by ``c > 0`` leaves the gate as it
+    was. ``floor`` keeps the temperature positive on a batch of (nearly) zero delight.
+
+    The median is over the entries where ``mask`` is true (the lower middle value for
+    an even count), one per group with ``group_dims=g`` (shape ``chi.shape[:g]``, as
+    ``eta`` may be); pass the result as the gate's ``eta``.
+
+    Example:
+        >>> import torch
+        >>> chi = torch.tensor([0.5, -2.0, 4.0])
+        >>> relative_temperature(chi, eta=1.0), relative_temperature(10 * chi, eta=1.0)
+        (tensor(2.), tensor(20.))
+    """
+    chi = chi.detach()
+    magnitude = chi.abs() if mask is None else torch.where(mask, chi.abs(), torch.full_like(chi, float("nan")))
+    flat = magnitude.reshape(*chi.shape[:group_dims], -1)
+    median = flat.nanmedian(dim=-1).values.nan_to_num(nan=0.0)  # a group with no valid entry: the floor
+    if isinstance(eta, torch.Tensor):
+        eta = eta.to(median.dtype)
+    return eta * median.clamp_min(floor)
+
+
+def shuffled(value: torch.Tensor, mask: torch.Tensor | None = None, group_dims: int = 0) -> torch.Tensor:
+    """``value`` with its valid entries permuted among themselves, within each group; detached.
+
+    A control for the gate: computing delight from shuffled surprisals keeps the
+    batch's distribution of ``l`` but breaks the link between a term's weight and its
+    own action's rarity. The permutation is a fixed function of the batch (entries
+    ordered by a hash of their position and value), so the same batch is always
+    shuffled the same way: reruns and resumed runs reproduce it, and it draws from no
+    random stream. Entries where ``mask`` is false stay where they are. With
+    ``group_dims=g`` each index of the first ``g`` dimensions is permuted on its own.
+
+    Example:
+        >>> import torch
+        >>> value = torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0])
+        >>> out = shuffled(value, mask=torch.tensor([True, True, True, True, False]))
+        >>> sorted(out[:4].tolist()), out[4].item()
+        ([1.0, 2.0, 3.0, 4.0], 5.0)
+    """
+    value = value.detach()
+    shape = value.shape
+    flat = value.reshape(*shape[:group_dims], -1)
+    valid = torch.ones_like(flat, dtype=torch.bool) if mask is None else mask.expand(shape).reshape(flat.shape)
+    position = torch.arange(flat.shape[-1], dtype=torch.float64, device=value.device)
+    key = torch.frac(torch.sin(position * 12.9898 + flat.to(torch.float64) * 78.233) * 43758.5453)
+    key = torch.where(valid, key, torch.full_like(key, float("inf")))
+    source = key.argsort(dim=-1, stable=True)  # the valid entries first, in hashed order
+    target = (~valid).to(torch.int8).argsort(dim=-1, stable=True)  # the valid positions first, in order
+    return torch.empty_like(flat).scatter_(-1, target, flat.gather(-1, source)).reshape(shape)
 
 
 def masked_mean(value: torch.Tensor, mask: torch.Tensor | None = None, group_dims: int = 0) -> torch.Tensor:

@@ -3,6 +3,8 @@ name: delight_dqn
 family: dqn
 gate: sigmoid
 threshold: 0.0
+temperature: absolute    # absolute: the gate's temperature is eta | relative: eta x the batch's median |chi| (scale-free)
+temperature_floor: 1.0e-6   # relative: the least median |chi| used
 double_dqn: true
 loss_function: l2
 target_update_episodes: 10   # hard copy of the online network every 10 episodes

@@ -6,7 +6,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import unravel_key_list
 
-from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean
+from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean, relative_temperature
 
 DIAGNOSTIC_KEYS = (
     "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
@@ -45,13 +45,18 @@ class GateSettings:
     diagnostic_keys: tuple[str, ...] = ()
     _selected_out_keys: list | None = None
 
-    def _init_gate(self, eta, gate, threshold, diagnostics=True, group_dims=0) -> None:
-        check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
+    def _init_gate(
+        self, eta, gate, threshold, diagnostics=True, group_dims=0, temperature="absolute", temperature_floor=1e-6
+    ) -> None:
+        check_gate_arguments(
+            eta=eta, gate=gate, threshold=threshold, temperature=temperature, temperature_floor=temperature_floor
+        )
         if not (isinstance(group_dims, int) and not isinstance(group_dims, bool) and group_dims >= 0):
             raise ValueError(f"group_dims must be an integer >= 0, got {group_dims!r}")
         self.group_dims = group_dims
         self._eta, self._threshold = self._setting("eta", eta), self._setting("threshold", threshold)
         self._gate = self._kinds(gate)
+        self._temperature, self._temperature_floor = temperature, float(temperature_floor)
         self.diagnostics = diagnostics
 
     def _setting(self, name: str, value) -> float | torch.Tensor:
@@ -159,6 +164,27 @@ class GateSettings:
         self._gate = self._kinds(value)
 
     @property
+    def temperature(self) -> str:
+        """``"absolute"``: the gate's temperature is ``eta``; ``"relative"``: ``eta`` times the
+        batch's median ``|chi|`` (per group), :func:`~torchrl_delight.gate.relative_temperature`."""
+        return self._temperature
+
+    @temperature.setter
+    def temperature(self, value) -> None:
+        check_gate_arguments(temperature=value)
+        self._temperature = value
+
+    @property
+    def temperature_floor(self) -> float:
+        """With ``temperature="relative"``, the least median ``|chi|`` the temperature uses."""
+        return self._temperature_floor
+
+    @temperature_floor.setter
+    def temperature_floor(self, value) -> None:
+        check_gate_arguments(temperature_floor=value)
+        self._temperature_floor = float(value)
+
+    @property
     def threshold(self) -> float | torch.Tensor:
         return self._threshold
 
@@ -177,8 +203,8 @@ class GateSettings:
                 mask = found if mask is None else mask & found
         return mask
 
-    def gate_weight(self, chi: torch.Tensor) -> torch.Tensor:
-        """The detached gate for delight ``chi`` under this loss's settings."""
+    def gate_weight(self, chi: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """The detached gate for delight ``chi`` under this loss's settings (``mask``: the valid entries)."""
         groups = chi.shape[: self.group_dims]
         for name, value in (("eta", self._eta), ("threshold", self._threshold)):
             if isinstance(value, torch.Tensor) and value.shape != groups:
@@ -186,9 +212,12 @@ class GateSettings:
                     f"{name} has shape {tuple(value.shape)} but the batch has groups of shape {tuple(groups)} "
                     f"(its first group_dims={self.group_dims} dimensions)"
                 )
+        eta = self._eta
+        if self._temperature == "relative":
+            eta = relative_temperature(chi, eta, mask, self.group_dims, self._temperature_floor)
         kinds = self._gate
         if isinstance(kinds, str):
-            return apply_gate(chi, self._eta, kinds, self._threshold)
+            return apply_gate(chi, eta, kinds, self._threshold)
         if len(kinds) != groups.numel():
             raise ValueError(
                 f"gate lists {len(kinds)} kinds but the batch has {groups.numel()} groups of shape {tuple(groups)} "
@@ -196,7 +225,7 @@ class GateSettings:
             )
         weight = None
         for kind, uses in self._kind_masks.items():  # each distinct kind once, for the groups that use it
-            part = apply_gate(chi, self._eta, kind, self._threshold)
+            part = apply_gate(chi, eta, kind, self._threshold)
             chosen = broadcast_groups(uses.to(chi.device).reshape(groups), chi)
             weight = part if weight is None else torch.where(chosen, part, weight)
         return weight

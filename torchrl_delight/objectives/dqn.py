@@ -47,6 +47,13 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         eta (float): gate temperature, finite and positive. Defaults to 1.
         gate (str): ``"sigmoid"``, ``"hard"`` or ``"none"`` (plain DQN).
         threshold (float): shift ``lambda`` of the gate. Defaults to 0.
+        temperature (str): ``"absolute"`` (the paper: the gate's temperature is ``eta``)
+            or ``"relative"``: ``eta`` times the batch's median ``|chi|`` (per group,
+            valid entries only, detached; :func:`~torchrl_delight.gate.relative_temperature`),
+            so that one ``eta`` means the same on tasks with different reward scales.
+            Defaults to ``"absolute"``; settable between calls.
+        temperature_floor (float): with ``"relative"``, the least median ``|chi|``
+            used (a batch of zero delight keeps a positive temperature). Defaults to 1e-6.
         diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
             settable between calls. They cost a few percent of a small network's
             update, so a training loop may switch them on only for the updates it logs.
@@ -116,11 +123,15 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         threshold: float = 0.0,
         diagnostics: bool = True,
         group_dims: int = 0,
+        temperature: str = "absolute",
+        temperature_floor: float = 1e-6,
         **kwargs,
     ) -> None:
-        check_gate_arguments(eta=eta, gate=gate, threshold=threshold)
+        check_gate_arguments(
+            eta=eta, gate=gate, threshold=threshold, temperature=temperature, temperature_floor=temperature_floor
+        )
         super().__init__(value_network, **kwargs)
-        self._init_gate(eta, gate, threshold, diagnostics, group_dims)
+        self._init_gate(eta, gate, threshold, diagnostics, group_dims, temperature, temperature_floor)
         if self.action_space not in ("categorical", "one_hot"):
             raise ValueError(
                 f"action_space must be categorical or one-hot for DelightDQNLoss, got {self.action_space!r}"
@@ -151,11 +162,12 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             ell = surprisal(pick(log_softmax))
             td_error_abs = td_error.abs()
             chi = delight(td_error_abs, ell)
-            weight = self.gate_weight(chi)
+            diagnose = self._computes_diagnostics
+            mask = self._valid_mask(tensordict, like=chi) if diagnose or self.temperature == "relative" else None
+            weight = self.gate_weight(chi, mask)
             out = {}
-            if self._computes_diagnostics:
+            if diagnose:
                 entropy = -(log_softmax.exp() * log_softmax).sum(-1)
-                mask = self._valid_mask(tensordict, like=weight)
                 out = gate_diagnostics(
                     weight, chi, ell, mask, self.group_dims, entropy=entropy, td_error_abs_mean=td_error_abs
                 )

@@ -20,9 +20,14 @@ from torchrl_delight.gate import (
     delight,
     gate_diagnostics,
     masked_mean,
+    relative_temperature,
+    shuffled,
     standardize,
     surprisal,
 )
+
+SURPRISAL_PAIRINGS = ("own", "shuffled")
+ENTROPY_BONUSES = ("none", "matched")
 
 
 class DelightReinforceLoss(GateSettings, ReinforceLoss):
@@ -53,6 +58,22 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         gate (str): ``"sigmoid"`` (the paper), ``"hard"`` (``1[chi > threshold]``,
             the ``eta -> 0`` limit) or ``"none"`` (the ungated baseline).
         threshold (float): shift ``lambda`` of the gate. Defaults to 0.
+        temperature (str): ``"absolute"`` (the paper: the gate's temperature is ``eta``)
+            or ``"relative"``: ``eta`` times the batch's median ``|chi|`` (per group,
+            valid entries only, detached; :func:`~torchrl_delight.gate.relative_temperature`),
+            so that one ``eta`` means the same on tasks with different reward scales.
+            Defaults to ``"absolute"``; settable between calls.
+        temperature_floor (float): with ``"relative"``, the least median ``|chi|``
+            used (a batch of zero delight keeps a positive temperature). Defaults to 1e-6.
+        surprisal_pairing (str): ``"own"`` (the paper: each term's delight uses its own
+            action's surprisal) or ``"shuffled"``, a control: delight from the batch's
+            surprisals permuted among its terms (:func:`~torchrl_delight.gate.shuffled`),
+            which keeps their distribution and breaks each weight's link to its own action.
+        entropy_bonus (str): ``"none"`` or ``"matched"``, a control: the actor loss also
+            subtracts ``beta * H(pi(.|s))`` with ``beta = E[A^2] / (2 eta)`` per batch
+            (detached), the entropy weight that the gate's linear regime
+            (``sigmoid(x) ~ 1/2 + x/4``) implies; with ``gate="none"``, vanilla
+            REINFORCE with that bonus. Needs a closed-form entropy.
         surprisal_clip (float, optional): clip ``l`` to ``[-c, c]`` before use; for
             continuous actions, whose density can exceed 1.
         normalize_advantage (bool): standardise the advantage over the batch (masked
@@ -129,28 +150,45 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         normalize_advantage: bool = False,
         diagnostics: bool = True,
         group_dims: int = 0,
+        temperature: str = "absolute",
+        temperature_floor: float = 1e-6,
+        surprisal_pairing: str = "own",
+        entropy_bonus: str = "none",
         **kwargs,
     ) -> None:
-        check_gate_arguments(eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip)
+        check_gate_arguments(
+            eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip,
+            temperature=temperature, temperature_floor=temperature_floor,
+        )
+        if surprisal_pairing not in SURPRISAL_PAIRINGS:
+            raise ValueError(f"surprisal_pairing must be one of {', '.join(SURPRISAL_PAIRINGS)}; got {surprisal_pairing!r}")
+        if entropy_bonus not in ENTROPY_BONUSES:
+            raise ValueError(f"entropy_bonus must be one of {', '.join(ENTROPY_BONUSES)}; got {entropy_bonus!r}")
         super().__init__(actor_network, critic_network, **kwargs)
-        self._init_gate(eta, gate, threshold, diagnostics, group_dims)
+        self._init_gate(eta, gate, threshold, diagnostics, group_dims, temperature, temperature_floor)
         self.surprisal_clip = surprisal_clip
         self.normalize_advantage = self._normalize_setting(normalize_advantage)
+        self.surprisal_pairing, self.entropy_bonus = surprisal_pairing, entropy_bonus
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         advantage = self._advantage(tensordict).detach()
         diagnose = self._computes_diagnostics
-        log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=diagnose)
+        matched = self.entropy_bonus == "matched"
+        log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=diagnose or matched)
         if log_prob.shape == advantage.shape[:-1]:
             log_prob = log_prob.unsqueeze(-1)
         mask = self._valid_mask(tensordict, like=log_prob)
         advantage = self._maybe_standardized(advantage, mask)
 
         ell = surprisal(log_prob.detach(), self.surprisal_clip)
-        chi = delight(advantage, ell)
-        weight = self.gate_weight(chi)
+        # The shuffled control gates each term by another term's surprisal of the same batch.
+        gated_ell = shuffled(ell, mask, self.group_dims) if self.surprisal_pairing == "shuffled" else ell
+        chi = delight(advantage, gated_ell)
+        weight = self.gate_weight(chi, mask)
         loss_actor = -weight * advantage * log_prob
+        if matched:
+            loss_actor = loss_actor - self._matched_entropy_coefficient(advantage, chi, mask) * _like(entropy, log_prob)
 
         loss_value, value_clip_fraction = self.loss_critic(tensordict)
         losses = {"loss_actor": loss_actor, "loss_value": loss_value}
@@ -161,6 +199,20 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             out.update(gate_diagnostics(weight, chi, ell, mask, group_dims=self.group_dims))
             out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
         return loss_output(self._selected(out))
+
+    def _matched_entropy_coefficient(self, advantage, chi, mask) -> torch.Tensor:
+        """``beta = E[A^2] / (2 eta)`` per group, detached: the entropy weight the gate's linear regime implies.
+
+        Near ``chi / eta = 0``, ``sigmoid(x) ~ 1/2 + x/4``, so twice the gated term is about
+        ``A grad log pi + (A^2 / (2 eta)) l grad log pi``, and ``E_a[l grad log pi] = grad H``.
+        """
+        eta = self._eta
+        if self.temperature == "relative":
+            eta = relative_temperature(chi, eta, mask, self.group_dims, self.temperature_floor)
+        if isinstance(eta, torch.Tensor):
+            eta = broadcast_groups(eta.to(advantage.dtype), advantage)
+        second_moment = broadcast_groups(masked_mean(advantage.square(), mask, self.group_dims), advantage)
+        return (second_moment / (2 * eta)).detach()
 
     def _normalize_setting(self, value) -> bool | torch.Tensor:
         """``normalize_advantage`` as stored: a bool, or a bool tensor of one flag per group."""
@@ -281,6 +333,18 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         if entropy is not None and is_tensor_collection(entropy):
             entropy = _sum_td_features(entropy)
         return log_prob, entropy
+
+
+def _like(entropy: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
+    """The per-sample entropy, with ``like``'s trailing singleton dims; refused where the policy has none."""
+    if entropy is None:
+        raise ValueError(
+            "entropy_bonus='matched' needs a policy whose distribution has a closed-form entropy "
+            "(e.g. Categorical or Normal); use entropy_bonus='none'"
+        )
+    while entropy.ndim < like.ndim:
+        entropy = entropy.unsqueeze(-1)
+    return entropy
 
 
 def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group_dims: int = 0) -> torch.Tensor:
