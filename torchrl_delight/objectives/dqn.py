@@ -47,13 +47,10 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         eta (float): gate temperature, finite and positive. Defaults to 1.
         gate (str): ``"sigmoid"``, ``"hard"`` or ``"none"`` (plain DQN).
         threshold (float): shift ``lambda`` of the gate. Defaults to 0.
-        temperature (str): ``"absolute"`` (the paper: the gate's temperature is ``eta``)
-            or ``"relative"``: ``eta`` times the batch's median ``|chi|`` (per group,
-            valid entries only, detached; :func:`~torchrl_delight.gate.relative_temperature`),
-            so that one ``eta`` means the same on tasks with different reward scales.
-            Defaults to ``"absolute"``; settable between calls.
-        temperature_floor (float): with ``"relative"``, the least median ``|chi|``
-            used (a batch of zero delight keeps a positive temperature). Defaults to 1e-6.
+        temperature (str), temperature_floor (float): ``"absolute"`` (the default: the
+            temperature is ``eta``) or ``"relative"`` (``eta`` times the batch's median
+            ``|chi|``, at least ``temperature_floor``), as for
+            :class:`~torchrl_delight.objectives.DelightReinforceLoss`.
         diagnostics (bool): also return the diagnostics below. Defaults to ``True``;
             settable between calls. They cost a few percent of a small network's
             update, so a training loop may switch them on only for the updates it logs.
