@@ -41,3 +41,15 @@ def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypa
         assert [row["contest"] for row in rows] == [population.label(size) for size in contest["sizes"]]
         assert rows[0]["speedup"] == 1.0
         assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)
+
+
+def test_cartpole_slots_benchmark_times_each_way_for_each_size(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import cartpole_slots
+
+    monkeypatch.setattr(cartpole_slots, "STEPS", 60)
+    monkeypatch.setattr(cartpole_slots, "REPEATS", 1)
+    cartpole_slots.main()
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [int(row.split("|")[1]) for row in rows] == [1, 2, 4, 8, 16]
+    assert all(float(cell) > 0 for row in rows for cell in row.strip("| ").split("|")[1:])

@@ -122,8 +122,8 @@ class CartPoleSlots:
         pass
 
 
-# Measured here (a reset every 8 steps): CartPoleSlots 17 us a step for 1 slot, 21 for
-# 4, 36 for 16; one Gymnasium CartPole per slot 9 us a slot. The arrays pay from 3 slots.
+# benchmarks/cartpole_slots.py, here: CartPoleSlots about 15-16 us a step for 1 to 16
+# slots, one Gymnasium CartPole per slot 7.6 us a slot (14.3 for 2): arrays pay from 3.
 VECTOR_CARTPOLE_FROM = 3
 
 

@@ -1,0 +1,64 @@
+"""Microseconds per step of K CartPole-v1 environments, three ways.
+
+    python benchmarks/cartpole_slots.py
+
+- ``CartPoleSlots``: train.py's NumPy dynamics for all K at once (``envs/slots.py``);
+- ``GymSlots``: one Gymnasium CartPole-v1 per environment, stepped one after another;
+- Gymnasium's ``CartPoleVectorEnv``: one call for all K (it also checks the actions
+  and resets finished environments inside the step).
+
+Each step is timed over 2,000 steps from a fresh start, the median of 5 repeats; every
+environment is restarted every 50 steps (``reset`` included, as in a run whose
+episodes last 50 steps).
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from torchrl_delight.study.envs.slots import CartPoleSlots, GymSlots  # noqa: E402
+
+STEPS, EPISODE, REPEATS = 2000, 50, 5
+
+
+def per_step(step, reset, n: int) -> float:
+    samples = []
+    for _ in range(REPEATS):
+        for slot in range(n):
+            reset(slot, seed=slot)
+        start = time.perf_counter()
+        for t in range(STEPS):
+            if t % EPISODE == EPISODE - 1:
+                for slot in range(n):
+                    reset(slot)
+            step()
+        samples.append((time.perf_counter() - start) / STEPS * 1e6)
+    return statistics.median(samples)
+
+
+def main() -> None:
+    warnings.filterwarnings("ignore")  # stepping past a termination: the timing does not care
+    print("| environments | CartPoleSlots (us/step) | GymSlots | CartPoleVectorEnv |\n|---|---|---|---|")
+    for n in (1, 2, 4, 8, 16):
+        slots, actions = np.arange(n), np.ones(n, dtype=np.int64)
+        ours, gym_slots = CartPoleSlots(n), GymSlots("CartPole-v1", n)
+        vector = CartPoleVectorEnv(num_envs=n)
+        vector.reset(seed=0)
+        row = [
+            per_step(lambda: ours.step(slots, actions), ours.reset, n),
+            per_step(lambda: gym_slots.step(slots, actions), gym_slots.reset, n),
+            per_step(lambda: vector.step(actions), lambda slot, seed=None: None, n),
+        ]
+        print(f"| {n} | " + " | ".join(f"{x:.1f}" for x in row) + " |")
+
+
+if __name__ == "__main__":
+    main()
