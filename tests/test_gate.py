@@ -82,9 +82,9 @@ def test_the_gates_spread_and_its_correlation_with_surprisal_are_the_masked_batc
     mask = torch.rand(2, 50, generator=generator) < 0.8
     stats = gate_diagnostics(weight, weight * ell, ell, mask=mask, group_dims=1)
     for k in range(2):
-        w, l = weight[k][mask[k]].double(), ell[k][mask[k]].double()
+        w, surprisals = weight[k][mask[k]].double(), ell[k][mask[k]].double()
         torch.testing.assert_close(stats["gate_std"][k].double(), w.std(correction=0), rtol=1e-5, atol=1e-7)
-        expected = torch.corrcoef(torch.stack([w, l]))[0, 1]
+        expected = torch.corrcoef(torch.stack([w, surprisals]))[0, 1]
         torch.testing.assert_close(stats["gate_surprisal_corr"][k].double(), expected, rtol=1e-5, atol=1e-6)
     assert (stats["gate_surprisal_corr"] > 0.3).all()
     # Shuffling which weight goes with which surprisal keeps the spread and breaks the link.
