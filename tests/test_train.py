@@ -194,6 +194,10 @@ def test_a_sweep_check_composes_each_structure_once_and_gives_hydras_configs():
     assert [cfg["seed"] for cfg in fast[:4]] == [0, 0, 1, 1] and fast[1]["eta"] == 3 and fast[4]["method"]["name"] == "dqn"
 
 
+def test_the_control_preset_checks_every_run_it_would_train():
+    assert check_command_line(["-m", "+experiment=eta_controls"], CONFIG_DIR) == 10 * 2 * 2 * 8
+
+
 def test_checking_a_command_line_imports_no_torch():
     # train.py imports only torch-free modules until a run starts, so a bad value is
     # reported without waiting for torch and TorchRL to load.
