@@ -11,6 +11,8 @@ from numbers import Real
 
 GATE_KINDS = ("sigmoid", "hard", "none")
 TEMPERATURES = ("absolute", "relative")
+SURPRISAL_PAIRINGS = ("own", "shuffled")  # DelightReinforceLoss's control arms
+ENTROPY_BONUSES = ("none", "matched")
 
 
 def check_gate_arguments(
@@ -21,6 +23,8 @@ def check_gate_arguments(
     surprisal_clip=None,
     temperature="absolute",
     temperature_floor=1e-6,
+    surprisal_pairing="own",
+    entropy_bonus="none",
 ) -> None:
     """Raise a one-line ``ValueError`` naming the first bad argument and what is allowed.
 
@@ -46,6 +50,10 @@ def check_gate_arguments(
         raise ValueError(f"temperature must be one of {', '.join(TEMPERATURES)}; got {temperature!r}")
     if not (is_real_number(temperature_floor) and math.isfinite(temperature_floor) and temperature_floor > 0):
         raise ValueError(f"temperature_floor must be a finite positive number, got {temperature_floor!r}")
+    if surprisal_pairing not in SURPRISAL_PAIRINGS:
+        raise ValueError(f"surprisal_pairing must be one of {', '.join(SURPRISAL_PAIRINGS)}; got {surprisal_pairing!r}")
+    if entropy_bonus not in ENTROPY_BONUSES:
+        raise ValueError(f"entropy_bonus must be one of {', '.join(ENTROPY_BONUSES)}; got {entropy_bonus!r}")
 
 
 def _is_tensor(value) -> bool:

@@ -203,8 +203,20 @@ class GateSettings:
                 mask = found if mask is None else mask & found
         return mask
 
-    def gate_weight(self, chi: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        """The detached gate for delight ``chi`` under this loss's settings (``mask``: the valid entries)."""
+    def gate_temperature(self, chi: torch.Tensor, mask: torch.Tensor | None = None) -> float | torch.Tensor:
+        """The temperature the batch with delight ``chi`` is gated at: ``eta``, or with
+        ``temperature="relative"`` eta times its median ``|chi|`` (``mask``: the valid entries)."""
+        if self._temperature == "relative":
+            return relative_temperature(chi, self._eta, mask, self.group_dims, self._temperature_floor)
+        return self._eta
+
+    def gate_weight(
+        self, chi: torch.Tensor, mask: torch.Tensor | None = None, temperature: float | torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The detached gate for delight ``chi`` under this loss's settings (``mask``: the valid entries).
+
+        ``temperature``: :meth:`gate_temperature`'s value, if the caller already has it.
+        """
         groups = chi.shape[: self.group_dims]
         for name, value in (("eta", self._eta), ("threshold", self._threshold)):
             if isinstance(value, torch.Tensor) and value.shape != groups:
@@ -212,9 +224,7 @@ class GateSettings:
                     f"{name} has shape {tuple(value.shape)} but the batch has groups of shape {tuple(groups)} "
                     f"(its first group_dims={self.group_dims} dimensions)"
                 )
-        eta = self._eta
-        if self._temperature == "relative":
-            eta = relative_temperature(chi, eta, mask, self.group_dims, self._temperature_floor)
+        eta = self.gate_temperature(chi, mask) if temperature is None else temperature
         kinds = self._gate
         if isinstance(kinds, str):
             return apply_gate(chi, eta, kinds, self._threshold)

@@ -20,14 +20,10 @@ from torchrl_delight.gate import (
     delight,
     gate_diagnostics,
     masked_mean,
-    relative_temperature,
     shuffled,
     standardize,
     surprisal,
 )
-
-SURPRISAL_PAIRINGS = ("own", "shuffled")
-ENTROPY_BONUSES = ("none", "matched")
 
 
 class DelightReinforceLoss(GateSettings, ReinforceLoss):
@@ -157,13 +153,9 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         **kwargs,
     ) -> None:
         check_gate_arguments(
-            eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip,
-            temperature=temperature, temperature_floor=temperature_floor,
+            eta=eta, gate=gate, threshold=threshold, surprisal_clip=surprisal_clip, temperature=temperature,
+            temperature_floor=temperature_floor, surprisal_pairing=surprisal_pairing, entropy_bonus=entropy_bonus,
         )
-        if surprisal_pairing not in SURPRISAL_PAIRINGS:
-            raise ValueError(f"surprisal_pairing must be one of {', '.join(SURPRISAL_PAIRINGS)}; got {surprisal_pairing!r}")
-        if entropy_bonus not in ENTROPY_BONUSES:
-            raise ValueError(f"entropy_bonus must be one of {', '.join(ENTROPY_BONUSES)}; got {entropy_bonus!r}")
         super().__init__(actor_network, critic_network, **kwargs)
         self._init_gate(eta, gate, threshold, diagnostics, group_dims, temperature, temperature_floor)
         self.surprisal_clip = surprisal_clip
@@ -185,10 +177,12 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         # The shuffled control gates each term by another term's surprisal of the same batch.
         gated_ell = shuffled(ell, mask, self.group_dims) if self.surprisal_pairing == "shuffled" else ell
         chi = delight(advantage, gated_ell)
-        weight = self.gate_weight(chi, mask)
+        temperature = self.gate_temperature(chi, mask)
+        weight = self.gate_weight(chi, mask, temperature)
         loss_actor = -weight * advantage * log_prob
         if matched:
-            loss_actor = loss_actor - self._matched_entropy_coefficient(advantage, chi, mask) * _like(entropy, log_prob)
+            beta = self._matched_entropy_coefficient(advantage, temperature, mask)
+            loss_actor = loss_actor - beta * _per_sample_entropy(entropy, log_prob)
 
         loss_value, value_clip_fraction = self.loss_critic(tensordict)
         losses = {"loss_actor": loss_actor, "loss_value": loss_value}
@@ -200,15 +194,13 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
         return loss_output(self._selected(out))
 
-    def _matched_entropy_coefficient(self, advantage, chi, mask) -> torch.Tensor:
+    def _matched_entropy_coefficient(self, advantage, eta, mask) -> torch.Tensor:
         """``beta = E[A^2] / (2 eta)`` per group, detached: the entropy weight the gate's linear regime implies.
 
         Near ``chi / eta = 0``, ``sigmoid(x) ~ 1/2 + x/4``, so twice the gated term is about
         ``A grad log pi + (A^2 / (2 eta)) l grad log pi``, and ``E_a[l grad log pi] = grad H``.
+        ``eta`` is the temperature the batch is gated at (:meth:`gate_temperature`).
         """
-        eta = self._eta
-        if self.temperature == "relative":
-            eta = relative_temperature(chi, eta, mask, self.group_dims, self.temperature_floor)
         if isinstance(eta, torch.Tensor):
             eta = broadcast_groups(eta.to(advantage.dtype), advantage)
         second_moment = broadcast_groups(masked_mean(advantage.square(), mask, self.group_dims), advantage)
@@ -335,13 +327,18 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         return log_prob, entropy
 
 
-def _like(entropy: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
-    """The per-sample entropy, with ``like``'s trailing singleton dims; refused where the policy has none."""
+def _per_sample_entropy(entropy: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
+    """The per-sample entropy for the matched bonus, aligned with ``like``; refused where the policy has none."""
     if entropy is None:
         raise ValueError(
             "entropy_bonus='matched' needs a policy whose distribution has a closed-form entropy "
             "(e.g. Categorical or Normal); use entropy_bonus='none'"
         )
+    return _aligned(entropy, like)
+
+
+def _aligned(entropy: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """``entropy`` (one value per sample) with ``like``'s trailing singleton dims."""
     while entropy.ndim < like.ndim:
         entropy = entropy.unsqueeze(-1)
     return entropy
@@ -353,8 +350,7 @@ def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group
         return torch.full(groups, float("nan"))
     entropy = entropy.detach()
     if mask is not None:
-        while entropy.ndim < mask.ndim:
-            entropy = entropy.unsqueeze(-1)
+        entropy = _aligned(entropy, mask)
         mask = mask.expand_as(entropy) if mask.shape != entropy.shape else mask
     return masked_mean(entropy, mask, group_dims)
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from torchrl_delight.study.envs import REWARD_SHAPINGS, describe
-from torchrl_delight.arguments import GATE_KINDS, TEMPERATURES, is_real_number
+from torchrl_delight.arguments import ENTROPY_BONUSES, GATE_KINDS, SURPRISAL_PAIRINGS, TEMPERATURES, is_real_number
 from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
 
 FAMILIES = ("pg", "dqn")
@@ -153,8 +153,8 @@ def validate(cfg: DictConfig) -> None:
         if method.surprisal_clip is not None:
             _positive("method.surprisal_clip", method.surprisal_clip)
         _choice("method.loss_critic_type", method.loss_critic_type, ("l1", "l2", "smooth_l1"))
-        _choice("method.surprisal_pairing", method.surprisal_pairing, ("own", "shuffled"))
-        _choice("method.entropy_bonus", method.entropy_bonus, ("none", "matched"))
+        _choice("method.surprisal_pairing", method.surprisal_pairing, SURPRISAL_PAIRINGS)
+        _choice("method.entropy_bonus", method.entropy_bonus, ENTROPY_BONUSES)
     else:
         _choice("method.loss_function", method.loss_function, ("l1", "l2", "smooth_l1"))
         _positive("method.target_update_episodes", method.target_update_episodes, integer=True)
