@@ -3,16 +3,14 @@
 import pytest
 import torch
 
-from test_grouped_batches import LENGTHS, make_loss, member_episode, padded
+from test_grouped_batches import LENGTHS, make_loss, member_episode, padded, with_advantage
 from torchrl_delight.gate import apply_gate, masked_mean, shuffled
 
 
 def batch_with_advantage(seed=1):
     batch = padded([member_episode(n, k) for k, n in enumerate(LENGTHS)])
     advantage = torch.randn(*batch.shape, 1, generator=torch.Generator().manual_seed(seed))
-    batch.set("advantage", advantage)
-    batch.set("value_target", torch.zeros_like(advantage))
-    return batch, advantage
+    return with_advantage(batch, advantage), advantage
 
 
 def test_shuffling_permutes_each_groups_valid_entries_the_same_way_every_time():

@@ -44,6 +44,14 @@ def padded(episodes):
     return torch.stack(rows)
 
 
+def with_advantage(batch, advantage):
+    """``batch`` with ``advantage`` given (the loss then reuses it, as ``ReinforceLoss`` does) and a zero value target."""
+    batch = batch.clone()
+    batch.set("advantage", advantage)
+    batch.set("value_target", torch.zeros_like(advantage))
+    return batch
+
+
 def make_loss(**kwargs):
     torch.manual_seed(0)
     loss = DelightReinforceLoss(discrete_actor(), critic(), **kwargs)

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from helpers import q_actor
-from test_grouped_batches import LENGTHS, make_loss, member_episode, padded
+from test_grouped_batches import LENGTHS, make_loss, member_episode, padded, with_advantage
 from torchrl_delight import DelightDQNLoss, relative_temperature
 from torchrl_delight.gate import apply_gate
 
@@ -25,10 +25,7 @@ def test_scaling_every_advantage_leaves_a_relative_gate_unchanged():
         loss = make_loss(eta=torch.tensor([0.5, 1.0, 3.0]), group_dims=1, temperature=temperature)
         advantage = torch.randn(*batch.shape, 1, generator=torch.Generator().manual_seed(1))
         for scale in (1.0, 40.0):
-            scaled = batch.clone()
-            scaled.set("advantage", scale * advantage)
-            scaled.set("value_target", torch.zeros_like(advantage))
-            outputs[temperature, scale] = loss(scaled)
+            outputs[temperature, scale] = loss(with_advantage(batch, scale * advantage))
     for key in ("gate_mean", "gate_std", "gate_surprisal_corr"):
         torch.testing.assert_close(outputs["relative", 40.0][key], outputs["relative", 1.0][key])
     torch.testing.assert_close(outputs["relative", 40.0]["loss_actor"], 40 * outputs["relative", 1.0]["loss_actor"])
