@@ -219,6 +219,18 @@ def test_groups_are_planned_by_key_and_size_the_costliest_first():
     assert [len(g) for g in plan_groups(sixteen[:2], size=16, workers=8)] == [1, 1]
 
 
+def test_an_arms_seeds_are_grouped_together():
+    from torchrl_delight.study.population import plan_groups
+
+    def job(seed, eta):
+        config = {"seed": seed, "eta": eta, "episodes": 10, "env": {"id": "CartPole-v1"}, "method": {"name": "dpg", "family": "pg"}}
+        return {"name": f"eta{eta}-seed{seed}", "key": "pg", "config": config}
+
+    seed_major = [job(seed, eta) for seed in range(3) for eta in (10.0, 0.1)]
+    groups = [[j["name"] for j in group] for group in plan_groups(seed_major, size=3)]
+    assert groups == [["eta0.1-seed0", "eta0.1-seed1", "eta0.1-seed2"], ["eta10.0-seed0", "eta10.0-seed1", "eta10.0-seed2"]]
+
+
 def test_a_sweep_spreads_its_groups_over_the_joblib_workers():
     from omegaconf import OmegaConf
 

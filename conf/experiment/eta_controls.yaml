@@ -1,25 +1,17 @@
 # @package _global_
-# The controls for the eta valley (issue 13), on the eta sweep's grid with raw advantages:
-# DPG whose gate uses shuffled surprisals, and vanilla REINFORCE with the matched entropy
-# bonus, each at every eta, 10 seeds; compare with +experiment=eta_sweep's DPG cells:
+# The controls for the eta valley, as arms of the eta sweep on CartPole and LunarLander with
+# raw advantages, 10 seeds: DPG whose gate uses shuffled surprisals (dpg_shuffled), and
+# vanilla REINFORCE with the matched entropy bonus (reinforce_entropy), each at every eta
+# of the sweep's DPG arms (the arm sets eta; the method replaces its dpg):
 #   python train.py -m +experiment=eta_controls
-# Rerunning the command skips finished runs and resumes interrupted ones. Not yet run here.
+# Rerunning the command skips finished runs and resumes interrupted ones.
 defaults:
-  - override /hydra/launcher: joblib
-resume: auto
-progress: false
-population:
-  size: 16
+  - eta_sweep
+  - _self_
 hydra:
-  launcher:
-    n_jobs: 2
-  sweep:
-    dir: results/runs/eta_controls
-    subdir: ${env.name}/${method.name}/eta=${eta}/seed=${seed}
   sweeper:
-    # Seed outermost: an interrupted sweep has whole grids for the seeds it finished.
     params:
-      seed: range(0,10)
       env: cartpole,lunarlander
+      +arm: dpg-eta0.01,dpg-eta0.1,dpg-eta0.3,dpg-eta1,dpg-eta3,dpg-eta10,dpg-eta30,dpg-eta100
       method: dpg_shuffled,reinforce_entropy
-      eta: 0.01,0.1,0.3,1,3,10,30,100
+      method.normalize_advantage: "false"

@@ -1,15 +1,17 @@
 # @package _global_
-# DPG's final performance against eta, with raw and standardised advantages, 3 seeds each,
+# DPG's final performance against eta, with raw and standardised advantages, 10 seeds each,
 # and the ungated runs of both advantage settings as the reference:
 #   python train.py -m +experiment=eta_sweep
-# Rerunning the command skips finished runs and resumes interrupted ones.
+# Rerunning the command skips finished runs and resumes interrupted ones. The control arms
+# (+experiment=eta_controls) and the scale-free temperature (+experiment=relative_temperature)
+# write into the same sweep directory, so one report reads all three.
 defaults:
   - override /hydra/launcher: joblib
 resume: auto
 progress: false
-# Populations of 18 runs: three groups per task (the 54 runs of a task share a family)
+# Populations of 20: two arms' 10 seeds each (a group's members share the task and family).
 population:
-  size: 18
+  size: 20
 hydra:
   launcher:
     n_jobs: 2
@@ -17,9 +19,8 @@ hydra:
     dir: results/runs/eta_sweep
     subdir: ${env.name}/normalize_advantage=${method.normalize_advantage}/${method.name}/eta=${eta}/seed=${seed}
   sweeper:
-    # Seed outermost: an interrupted sweep has whole grids for the seeds it finished.
     params:
-      seed: 0,1,2
-      env: cartpole,lunarlander
+      seed: range(0,10)
+      env: cartpole,lunarlander,acrobot
       +arm: dpg-eta0.01,dpg-eta0.1,dpg-eta0.3,dpg-eta1,dpg-eta3,dpg-eta10,dpg-eta30,dpg-eta100,reinforce
       method.normalize_advantage: false,true

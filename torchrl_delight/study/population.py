@@ -65,10 +65,25 @@ def expected_cost(group: list[dict]) -> float:
     return len(group) * episodes * steps * STEP_COST.get(cfg["method"]["family"], 1.0)
 
 
+def arm(config: dict) -> tuple:
+    """What a run's member values are, but for its seed: the runs of one arm go in one group.
+
+    A population's round lasts as long as its longest episode (its update pads every
+    member's batch to it), so members that act alike waste less of it than a seed's
+    runs at eight different etas do.
+    """
+    method = config.get("method", {})
+    return (
+        str(method.get("name", "")), str(method.get("gate", "")), bool(method.get("normalize_advantage", False)),
+        float(config.get("eta", 0.0)), float(method.get("threshold", 0.0)),
+    )
+
+
 def plan_groups(jobs: list[dict], size: int, workers: int = 1) -> list[list[dict]]:
     """Groups of up to ``size`` jobs with equal keys, the costliest first.
 
-    A key's jobs go in groups of ``size`` (the last may be smaller). Where that gives
+    A key's jobs go in groups of ``size`` (the last may be smaller), an arm's seeds
+    together (:func:`arm`; a stable sort: the sweep's order otherwise). Where that gives
     fewer groups than the launcher has ``workers``, the largest groups are split in
     two until every worker has one (16 runs with ``size=16`` on 2 workers: two groups
     of 8), so no worker idles while another trains a whole sweep. The launcher hands
@@ -76,7 +91,7 @@ def plan_groups(jobs: list[dict], size: int, workers: int = 1) -> list[list[dict
     from running alone at the end (ties keep the sweep's order of first appearance).
     """
     by_key: dict[str, list[dict]] = {}
-    for job in jobs:
+    for job in sorted(jobs, key=lambda job: arm(job["config"])):
         by_key.setdefault(job["key"], []).append(job)
     groups = [members[i : i + size] for members in by_key.values() for i in range(0, len(members), size)]
     while len(groups) < workers and max((len(g) for g in groups), default=0) > 1:
