@@ -14,9 +14,9 @@ from training import ROOT, metrics, summary, train_command, train_in_process
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="none", episodes=60):
+def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="none", episodes=60, **options):
     family = "dqn" if "dqn" in method else "pg"
-    gate = "none" if method in ("reinforce", "dqn") else "sigmoid"
+    gate = "none" if method.startswith(("reinforce", "dqn")) else "sigmoid"
     run_dir = root / env / method / f"eta={eta}" / f"norm={normalize}" / f"seed={seed}"
     run_dir.mkdir(parents=True)
     column = "mean50_return" if env == "lunarlander" else "mean50_length"
@@ -31,7 +31,7 @@ def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="
         lines.append(",".join(row[k] for k in header))
     (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
     config = {"env": {"name": env, "reward_shaping": shaping},
-              "method": {"name": method, "family": family, "gate": gate, "normalize_advantage": normalize}}
+              "method": {"name": method, "family": family, "gate": gate, "normalize_advantage": normalize, **options}}
     (run_dir / "summary.json").write_text(json.dumps({
         "env": env, "method": method, "eta": eta, "seed": seed, "episodes": episodes, "env_steps": 1,
         "wall_seconds": 1.0, "final_mean50_return": final if column == "mean50_return" else -1.0,
@@ -98,7 +98,7 @@ def test_eta_sweep_outputs(tmp_path):
             for eta, final in ((0.1, 300), (1.0, 350), (10.0, 250)):
                 fake_run(root, "cartpole", "dpg", seed, final + seed + (20 if normalize else 0), eta=eta, normalize=normalize)
     result = report([root], tmp_path / "out")
-    entry = result["grid"][("cartpole", True)]
+    entry = result["grid"][("cartpole", "none", True)]
     assert list(entry["etas"]) == [0.1, 1.0, 10.0]
     assert entry["etas"][1.0].mean == pytest.approx(371) and entry["etas"][1.0].n == 3
     assert entry["vanilla"].mean == pytest.approx(201)
@@ -107,9 +107,47 @@ def test_eta_sweep_outputs(tmp_path):
     table = (tmp_path / "out" / "eta_sweep.md").read_text()
     row = next(line for line in table.splitlines() if line.startswith("| cartpole | standardised | 10 | 271.0 ±"))
     cells = [cell.strip() for cell in row.strip("|").split("|")]
-    gate, entropy, vanilla, vanilla_entropy = float(cells[4]), float(cells[5]), cells[6], float(cells[7])
-    assert abs(gate - 0.5) < 0.05 and entropy == vanilla_entropy == 0.6  # the fake runs' late diagnostics
-    assert vanilla.startswith("201.0 ±")
+    versus, gate, spread, entropy = cells[4], float(cells[5]), float(cells[6]), float(cells[8])
+    vanilla, vanilla_entropy = cells[9], float(cells[10])
+    assert versus == "DPG" and abs(gate - 0.5) < 0.05 and spread == 0.5  # the fake runs' late diagnostics
+    assert entropy == vanilla_entropy == 0.6 and vanilla.startswith("201.0 ±")
+
+
+SHUFFLED = {"surprisal_pairing": "shuffled"}
+MATCHED = {"entropy_bonus": "matched"}
+RELATIVE = {"temperature": "relative"}
+
+
+def test_control_and_relative_arms_get_their_own_tables(tmp_path):
+    root = tmp_path / "eta"
+    for seed in range(3):
+        fake_run(root, "cartpole", "reinforce", seed, 200 + seed)
+        for eta, final in ((0.1, 300), (10.0, 250)):
+            fake_run(root, "cartpole", "dpg", seed, final + seed, eta=eta)
+            fake_run(root, "cartpole", "dpg_shuffled", seed, final - 100 + seed, eta=eta, **SHUFFLED)
+            fake_run(root, "cartpole", "reinforce_entropy", seed, final - 50 + seed, eta=eta, **MATCHED)
+        for eta, final in ((0.3, 400), (3.0, 201)):
+            fake_run(root, "cartpole", "dpg_relative", seed, final + seed, eta=eta, **RELATIVE)
+    fake_run(root, "cartpole", "dpg", 0, 999, eta=1.0)  # the study's table reads its own method only
+    result = report([root], tmp_path / "out")
+    assert not result["warnings"]  # an arm's runs are not taken for another's at the same eta and seed
+    entry = result["grid"][("cartpole", "none", False)]
+    assert list(entry["etas"]) == [0.1, 1.0, 10.0] and entry["vanilla"].n == 3
+    assert {v: list(cells) for v, cells in entry["variants"].items()} == {
+        "entropy_matched": [0.1, 10.0], "relative": [0.3, 3.0], "shuffled": [0.1, 10.0]}
+    assert entry["variants"]["shuffled"][0.1].mean == pytest.approx(201)
+    assert [(row["gated"].n, row["vanilla"].n) for row in result["rows"]] == [(1, 3)]
+    controls = (tmp_path / "out" / "eta_controls.md").read_text().splitlines()
+    row = next(line for line in controls if line.startswith("| cartpole | raw | 0.1 |"))
+    cells = [cell.strip() for cell in row.strip("|").split("|")]
+    assert cells[3].startswith("301.0 ±") and cells[6].startswith("201.0 ±") and cells[8].startswith("251.0 ±")
+    assert cells[-2].startswith("201.0 ±")
+    relative = (tmp_path / "out" / "relative_temperature.md").read_text()
+    assert "| cartpole | raw | 0.3 | 401.0 ±" in relative
+    assert "| 0.3 | 1 | 1 | 0 | 0 |" in relative and "| 3 | 1 | 0 | 0 | 1 |" in relative  # 201..203 against 200..202
+    for name in ("eta_sweep.png", "gate_spread.png", "relative_temperature.png"):
+        data = (tmp_path / "out" / name).read_bytes()
+        assert data.startswith(PNG) and len(data) > 5000, name
 
 
 def test_rolling_mean_skips_episodes_without_an_update():

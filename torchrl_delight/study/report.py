@@ -5,7 +5,15 @@ Writes, under ``--out``:
 - ``table.md``: the study's Table 3 layout, gated vs vanilla final mean50 as mean +- 95%
   bootstrap CI over seeds, with the study's own numbers and a winner only where the
   intervals separate (rows at the study's setting: eta = 1, raw advantages);
-- ``eta_sweep.md`` and ``eta_sweep.png`` where runs at several etas exist;
+- ``eta_sweep.md`` and ``eta_sweep.png`` where runs at several etas exist: DPG's final
+  mean50 against eta with its late gate mean, spread (``gate_std``), gate-surprisal
+  correlation and policy entropy, beside the ungated reference;
+- ``eta_controls.md`` where the valley's control arms ran (DPG with shuffled surprisals,
+  vanilla with the matched entropy bonus): each beside DPG at the same eta, and
+  ``gate_spread.png``: the late gate diagnostics and entropy of every arm against eta;
+- ``relative_temperature.md`` and ``relative_temperature.png`` where runs with the
+  scale-free temperature ran: each relative eta against vanilla on every task setting,
+  and how often it wins and loses;
 - ``curves_<task>.png``: mean50 over episodes, gated vs vanilla, mean with a CI band;
 - ``gate_diagnostics.png`` (and ``gate_diagnostics_eta.png``, per task and advantage
   setting): gate mean and policy entropy over training, as 50-episode trailing means.
@@ -46,6 +54,8 @@ STUDY = {
 }
 TASK_ORDER = ["cartpole", "lunarlander", "acrobot", "mountaincar"]
 BOOTSTRAP_SAMPLES = 10_000
+# A run of the study's own method; others are named by what they change (variant_of).
+STUDY_VARIANT = "study"
 
 
 @dataclass
@@ -61,6 +71,12 @@ class Run:
     seed: int
     final: dict
     rows: list[dict]
+    variant: str = STUDY_VARIANT  # what the run changes from the study's method: see variant_of
+
+    @property
+    def tuned(self) -> bool:
+        """Whether eta changes what the run computes (a gate, or the eta-matched entropy bonus)."""
+        return self.gated or self.variant != STUDY_VARIANT
 
     @property
     def setting(self) -> tuple:
@@ -74,6 +90,21 @@ class Run:
         """``column`` averaged over the run's last ``last`` episodes (NaN if never logged)."""
         tail = self.curve(column)[-last:]
         return float(np.nanmean(tail)) if np.isfinite(tail).any() else math.nan
+
+
+def variant_of(method: dict) -> str:
+    """The study's method ("study"), or what a run changes from it, joined by "+":
+    "relative" (the scale-free temperature), "shuffled" (surprisals permuted within the
+    batch), "entropy_matched" (vanilla plus the gate's implied entropy bonus)."""
+    changes = [
+        name for name, option, default in (
+            ("relative", "temperature", "absolute"),
+            ("shuffled", "surprisal_pairing", "own"),
+            ("entropy_matched", "entropy_bonus", "none"),
+        )
+        if method.get(option, default) != default
+    ]
+    return "+".join(changes) or STUDY_VARIANT
 
 
 def _float(value) -> float:
@@ -109,6 +140,7 @@ def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
                         final={"mean50_return": summary["final_mean50_return"],
                                "mean50_length": summary["final_mean50_length"]},
                         rows=read_metrics(metrics_path),
+                        variant=variant_of(cfg["method"]),
                     )
                 )
             except (KeyError, TypeError, ValueError, OSError) as error:
@@ -120,7 +152,7 @@ def _without_duplicates(runs: list[Run], warnings: list[str]) -> list[Run]:
     """One run per (setting, gate, eta, seed): the same seed twice would shrink the CIs falsely."""
     seen: dict[tuple, Run] = {}
     for run in runs:
-        key = (*run.setting, run.gated, run.eta if run.gated else None, run.seed)
+        key = (*run.setting, run.variant, run.gated, run.eta if run.tuned else None, run.seed)
         if key in seen:
             warnings.append(f"warning: skipping {run.path}: same setting and seed as {seen[key].path}")
         else:
@@ -245,22 +277,45 @@ def table_markdown(rows: list[dict]) -> str:
 
 
 def eta_grid(runs: list[Run]) -> dict:
-    """(env, normalize) -> {"etas": {eta: Cell}, "vanilla": Cell | None} for PG runs."""
-    grid = defaultdict(lambda: {"etas": defaultdict(list), "vanilla": []})
+    """(env, shaping, normalize) -> the PG arms of that task setting, each run's final mean50 by eta.
+
+    An entry holds ``"etas"`` ({eta: Cell}, the study's DPG), ``"vanilla"`` (Cell or
+    None), ``"variants"`` ({variant: {eta: Cell}}, the control and relative-temperature
+    arms) and ``"runs"``, the same layout with the runs themselves.
+    """
+    grid = defaultdict(lambda: {"etas": defaultdict(list), "vanilla": [], "variants": defaultdict(lambda: defaultdict(list))})
     for run in runs:
-        if run.family != "pg" or run.shaping != "none":
+        if run.family != "pg":
             continue
-        entry = grid[(run.env, run.normalize)]
-        (entry["etas"][run.eta] if run.gated else entry["vanilla"]).append(run)
+        entry = grid[(run.env, run.shaping, run.normalize)]
+        if run.variant != STUDY_VARIANT:
+            entry["variants"][run.variant][run.eta].append(run)
+        elif run.gated:
+            entry["etas"][run.eta].append(run)
+        else:
+            entry["vanilla"].append(run)
     result = {}
     for key, entry in grid.items():
         column = metric_of(key[0])[0]
+
+        def cells(by_eta):
+            return {eta: summarize(rs, column) for eta, rs in sorted(by_eta.items())}
+
         result[key] = {
-            "etas": {eta: summarize(rs, column) for eta, rs in sorted(entry["etas"].items())},
+            "etas": cells(entry["etas"]),
             "vanilla": summarize(entry["vanilla"], column) if entry["vanilla"] else None,
+            "variants": {variant: cells(by_eta) for variant, by_eta in sorted(entry["variants"].items())},
             "runs": entry,
         }
     return result
+
+
+def _grid_order(grid: dict) -> list:
+    return sorted(grid, key=lambda key: _sort_key((key[0], "pg", key[1], key[2])))
+
+
+def _task_label(env: str, shaping: str) -> str:
+    return env if shaping == "none" else f"{env} ({shaping})"
 
 
 def late_mean_over(runs: list[Run], column: str) -> float:
@@ -268,21 +323,102 @@ def late_mean_over(runs: list[Run], column: str) -> float:
     return float(np.nanmean([r.late_mean(column) for r in runs]))
 
 
+def _late(runs: list[Run], column: str) -> str:
+    value = late_mean_over(runs, column) if runs else math.nan
+    return "n/a" if math.isnan(value) else f"{value:.2f}"
+
+
+def _versus(cell: Cell, vanilla: Cell | None, env: str, name: str) -> str:
+    """Which of ``cell`` and the vanilla reference wins where their intervals separate."""
+    if vanilla is None:
+        return "n/a"
+    result = winner(cell, vanilla, metric_of(env)[2], "pg")
+    return name if result == "DPG" else result
+
+
 def eta_markdown(grid: dict) -> str:
+    late = f"last {LATE_EPISODES} episodes"
     lines = [
-        f"| Environment | Advantage | eta | Delightful final mean50 | gate_mean, last {LATE_EPISODES} episodes "
-        f"| entropy, last {LATE_EPISODES} | Vanilla final mean50 (reference) | vanilla entropy |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| Environment | Advantage | eta | Delightful final mean50 | vs vanilla | gate_mean, {late} | gate_std, {late} "
+        f"| corr(gate, surprisal), {late} | entropy, {late} | Vanilla final mean50 (reference) | vanilla entropy |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (env, normalize), entry in sorted(grid.items(), key=lambda item: (_sort_key((item[0][0], "pg", "none", item[0][1])))):
+    for key in _grid_order(grid):
+        entry, (env, shaping, normalize) = grid[key], key
+        if len(entry["etas"]) < 2:
+            continue
         runs = entry["runs"]
-        vanilla = "n/a | n/a"
-        if entry["vanilla"]:
-            vanilla = f"{entry['vanilla'].text()} | {late_mean_over(runs['vanilla'], 'entropy'):.2f}"
+        vanilla = f"{entry['vanilla'].text()} | {_late(runs['vanilla'], 'entropy')}" if entry["vanilla"] else "n/a | n/a"
         for eta, cell in entry["etas"].items():
             advantage = "standardised" if normalize else "raw"
-            gate, entropy = (late_mean_over(runs["etas"][eta], column) for column in ("gate_mean", "entropy"))
-            lines.append(f"| {env} | {advantage} | {eta:g} | {cell.text()} | {gate:.2f} | {entropy:.2f} | {vanilla} |")
+            diagnostics = " | ".join(_late(runs["etas"][eta], column) for column in ("gate_mean", "gate_std", "gate_surprisal_corr", "entropy"))
+            lines.append(f"| {_task_label(env, shaping)} | {advantage} | {eta:g} | {cell.text()} "
+                         f"| {_versus(cell, entry['vanilla'], env, 'DPG')} | {diagnostics} | {vanilla} |")
+    return "\n".join(lines) + "\n"
+
+
+# The control arms of the eta valley, in the order the controls table gives them.
+CONTROLS = {"shuffled": "DPG, shuffled surprisal", "entropy_matched": "vanilla + matched entropy bonus"}
+
+
+def controls_markdown(grid: dict) -> str | None:
+    """DPG beside its control arms at each eta (final mean50, late entropy; the shuffled
+    arm's gate spread and gate-surprisal correlation), with the vanilla reference."""
+    late = f"last {LATE_EPISODES}"
+    header = ["Environment", "Advantage", "eta", "DPG final mean50", f"DPG entropy, {late}", f"DPG corr(gate, l), {late}"]
+    for name in CONTROLS.values():
+        header += [f"{name}: final mean50", f"entropy, {late}"]
+    header += [f"shuffled gate_std, {late} (DPG's)", f"shuffled corr(gate, l), {late}", "Vanilla final mean50", "vanilla entropy"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key in _grid_order(grid):
+        entry, (env, shaping, normalize) = grid[key], key
+        runs, variants = entry["runs"], entry["variants"]
+        if not any(v in variants for v in CONTROLS):
+            continue
+        etas = sorted(set(entry["etas"]).union(*(variants.get(v, {}) for v in CONTROLS)))
+        for eta in etas:
+            dpg = runs["etas"].get(eta, [])
+            row = [_task_label(env, shaping), "standardised" if normalize else "raw", f"{eta:g}",
+                   entry["etas"][eta].text() if eta in entry["etas"] else "n/a", _late(dpg, "entropy"), _late(dpg, "gate_surprisal_corr")]
+            for variant in CONTROLS:
+                cell = variants.get(variant, {}).get(eta)
+                row += [cell.text() if cell else "n/a", _late(runs["variants"].get(variant, {}).get(eta, []), "entropy")]
+            shuffled = runs["variants"].get("shuffled", {}).get(eta, [])
+            row += [f"{_late(shuffled, 'gate_std')} ({_late(dpg, 'gate_std')})", _late(shuffled, "gate_surprisal_corr")]
+            row += [entry["vanilla"].text() if entry["vanilla"] else "n/a", _late(runs["vanilla"], "entropy")]
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n" if len(lines) > 2 else None
+
+
+RELATIVE = "relative"
+
+
+def relative_markdown(grid: dict) -> str | None:
+    """Every relative eta against vanilla on each task setting, then each eta's wins and losses."""
+    late = f"last {LATE_EPISODES} episodes"
+    lines = [
+        f"| Environment | Advantage | relative eta | final mean50 | vs vanilla | gate_mean, {late} | gate_std, {late} "
+        f"| entropy, {late} | Vanilla final mean50 | Delightful (absolute eta = 1) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    tally = defaultdict(lambda: defaultdict(int))
+    for key in _grid_order(grid):
+        entry, (env, shaping, normalize) = grid[key], key
+        cells = entry["variants"].get(RELATIVE)
+        if not cells:
+            continue
+        absolute = next((cell for eta, cell in entry["etas"].items() if math.isclose(eta, 1.0)), None)
+        for eta, cell in cells.items():
+            versus = _versus(cell, entry["vanilla"], env, "relative")
+            tally[eta][versus] += 1
+            diagnostics = " | ".join(_late(entry["runs"]["variants"][RELATIVE][eta], c) for c in ("gate_mean", "gate_std", "entropy"))
+            lines.append(f"| {_task_label(env, shaping)} | {'standardised' if normalize else 'raw'} | {eta:g} | {cell.text()} | {versus} "
+                         f"| {diagnostics} | {entry['vanilla'].text() if entry['vanilla'] else 'n/a'} | {absolute.text() if absolute else 'n/a'} |")
+    if not tally:
+        return None
+    lines += ["", "| relative eta | task settings | relative wins | vanilla wins | no separation |", "|---|---|---|---|---|"]
+    for eta, counts in sorted(tally.items()):
+        lines.append(f"| {eta:g} | {sum(counts.values())} | {counts['relative']} | {counts['Vanilla']} | {counts['no separation']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -329,37 +465,104 @@ def plot_curves(runs: list[Run], out: Path) -> list[Path]:
     return written
 
 
-def plot_eta_sweep(grid: dict, out: Path) -> Path | None:
-    grid = {k: v for k, v in grid.items() if len(v["etas"]) > 1}
-    if not grid:
+ARM_STYLES = {  # (variant, normalize) -> colour, marker, line style
+    (STUDY_VARIANT, False): ("tab:blue", "o", "-"),
+    (STUDY_VARIANT, True): ("tab:green", "o", "-"),
+    ("shuffled", False): ("tab:red", "s", "--"),
+    ("entropy_matched", False): ("tab:purple", "^", "--"),
+    (RELATIVE, False): ("tab:blue", "D", "-"),
+    (RELATIVE, True): ("tab:green", "D", "-"),
+}
+ARM_NAMES = {STUDY_VARIANT: "DPG", **CONTROLS, RELATIVE: "DPG, relative eta"}
+
+
+def _arm_series(grid: dict, env: str, shaping: str, variants: tuple[str, ...]):
+    """(label, style, {eta: Cell}, {eta: [Run]}) of each arm of a task setting that ran."""
+    for normalize in (False, True):
+        entry = grid.get((env, shaping, normalize))
+        if entry is None:
+            continue
+        for variant in variants:
+            cells = entry["etas"] if variant == STUDY_VARIANT else entry["variants"].get(variant, {})
+            runs = entry["runs"]["etas"] if variant == STUDY_VARIANT else entry["runs"]["variants"].get(variant, {})
+            if len(cells) > 1:
+                style = ARM_STYLES.get((variant, normalize), ("tab:gray", "x", ":"))
+                yield f"{ARM_NAMES.get(variant, variant)}, {'standardised' if normalize else 'raw'} A", style, cells, runs
+
+
+def _plot_against_eta(grid: dict, out: Path, variants: tuple[str, ...], name: str, xlabel: str) -> Path | None:
+    """Final mean50 against eta, one panel per task setting, with each vanilla reference as a band."""
+    panels = [key[:2] for key in _grid_order(grid) if not key[2] and any(True for _ in _arm_series(grid, *key[:2], variants))]
+    if not panels:
         return None
     plt = _pyplot()
-    envs = sorted({env for env, _ in grid}, key=lambda e: _sort_key((e, "pg", "none", False)))
-    fig, axes = plt.subplots(1, len(envs), figsize=(6 * len(envs), 4.2), squeeze=False)
-    colors = {False: "tab:blue", True: "tab:green"}
-    for ax, env in zip(axes[0], envs):
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4.2), squeeze=False)
+    for ax, (env, shaping) in zip(axes[0], panels):
         _, label, higher = metric_of(env)
-        for normalize in (False, True):
-            entry = grid.get((env, normalize))
-            if entry is None:
-                continue
-            etas = np.array(list(entry["etas"]))
-            cells = list(entry["etas"].values())
-            name = "standardised A" if normalize else "raw A"
-            mean = np.array([c.mean for c in cells])
-            ax.errorbar(etas, mean, yerr=[mean - [c.low for c in cells], [c.high for c in cells] - mean],
-                        color=colors[normalize], marker="o", capsize=3, label=f"DPG, {name}")
-            if entry["vanilla"] is not None:
+        for label_, (color, marker, line), cells, _ in _arm_series(grid, env, shaping, variants):
+            etas = np.array(list(cells))
+            mean = np.array([c.mean for c in cells.values()])
+            ax.errorbar(etas, mean, yerr=[mean - [c.low for c in cells.values()], [c.high for c in cells.values()] - mean],
+                        color=color, marker=marker, linestyle=line, capsize=3, label=label_)
+        for normalize, color in ((False, "tab:blue"), (True, "tab:green")):
+            entry = grid.get((env, shaping, normalize))
+            if entry is not None and entry["vanilla"] is not None:
                 v = entry["vanilla"]
-                ax.axhspan(v.low, v.high, color=colors[normalize], alpha=0.15)
-                ax.axhline(v.mean, color=colors[normalize], linestyle="--", linewidth=1, label=f"vanilla, {name}")
+                ax.axhspan(v.low, v.high, color=color, alpha=0.12)
+                ax.axhline(v.mean, color=color, linestyle=":", linewidth=1,
+                           label=f"vanilla, {'standardised' if normalize else 'raw'} A")
         ax.set_xscale("log")
-        ax.set_xlabel("eta")
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(f"final {label} ({'higher' if higher else 'lower'} is better)")
-        ax.set_title(env)
-        ax.legend(fontsize=8)
+        ax.set_title(_task_label(env, shaping))
+        ax.legend(fontsize=7)
     fig.tight_layout()
-    path = out / "eta_sweep.png"
+    path = out / name
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_eta_sweep(grid: dict, out: Path) -> Path | None:
+    return _plot_against_eta(grid, out, (STUDY_VARIANT, *CONTROLS), "eta_sweep.png", "eta")
+
+
+def plot_relative(grid: dict, out: Path) -> Path | None:
+    return _plot_against_eta(grid, out, (RELATIVE,), "relative_temperature.png", "relative eta (x the batch's median |chi|)")
+
+
+SPREAD_COLUMNS = ("gate_mean", "gate_std", "gate_surprisal_corr", "entropy")
+
+
+def plot_spread(grid: dict, out: Path) -> Path | None:
+    """Each arm's late gate mean, spread, gate-surprisal correlation and entropy against eta
+    (mean and 95% bootstrap CI over seeds of each run's last-50-episode mean)."""
+    variants = (STUDY_VARIANT, *CONTROLS)
+    panels = [key[:2] for key in _grid_order(grid)
+              if not key[2] and any(v in grid[key]["variants"] for v in CONTROLS)]
+    if not panels:
+        return None
+    plt = _pyplot()
+    fig, axes = plt.subplots(len(SPREAD_COLUMNS), len(panels), figsize=(5.5 * len(panels), 3 * len(SPREAD_COLUMNS)), squeeze=False)
+    for col, (env, shaping) in enumerate(panels):
+        for label, (color, marker, line), _, runs in _arm_series(grid, env, shaping, variants):
+            etas = sorted(runs)
+            for row, column in enumerate(SPREAD_COLUMNS):
+                values = [[r.late_mean(column) for r in runs[eta]] for eta in etas]
+                points = [(eta, *bootstrap_ci(v)) for eta, v in zip(etas, values) if np.isfinite(v).all()]
+                if not points:
+                    continue
+                x, mean, low, high = map(np.array, zip(*points))
+                axes[row][col].errorbar(x, mean, yerr=[mean - low, high - mean], color=color, marker=marker,
+                                        linestyle=line, capsize=2, label=label, markersize=4)
+        for row, column in enumerate(SPREAD_COLUMNS):
+            ax = axes[row][col]
+            ax.set_xscale("log")
+            ax.set_title(f"{_task_label(env, shaping)}: {column}, last {LATE_EPISODES} episodes", fontsize=10)
+            ax.set_xlabel("eta")
+        axes[0][col].legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "gate_spread.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -422,15 +625,22 @@ def report(roots: list[Path], out: Path) -> dict:
     if not runs:
         raise SystemExit(f"error: no finished runs under {', '.join(map(str, roots))} (looked for metrics.csv with a complete summary.json)")
     out.mkdir(parents=True, exist_ok=True)
-    rows = study_rows(runs)
+    # The study's own tables and figures read its method only; the control and
+    # relative-temperature arms have tables of their own.
+    study_runs = [run for run in runs if run.variant == STUDY_VARIANT]
+    rows = study_rows(study_runs)
     (out / "table.md").write_text(table_markdown(rows))
     written = [out / "table.md"]
     grid = eta_grid(runs)
-    if any(len(v["etas"]) > 1 for v in grid.values()):
-        (out / "eta_sweep.md").write_text(eta_markdown(grid))
-        written.append(out / "eta_sweep.md")
-    written += plot_curves(runs, out)
-    for path in (plot_eta_sweep(grid, out), plot_diagnostics(runs, out, by_eta=False), plot_diagnostics(runs, out, by_eta=True)):
+    for name, text in (("eta_sweep.md", eta_markdown(grid) if any(len(v["etas"]) > 1 for v in grid.values()) else None),
+                       ("eta_controls.md", controls_markdown(grid)),
+                       ("relative_temperature.md", relative_markdown(grid))):
+        if text is not None:
+            (out / name).write_text(text)
+            written.append(out / name)
+    written += plot_curves(study_runs, out)
+    for path in (plot_eta_sweep(grid, out), plot_spread(grid, out), plot_relative(grid, out),
+                 plot_diagnostics(study_runs, out, by_eta=False), plot_diagnostics(study_runs, out, by_eta=True)):
         if path is not None:
             written.append(path)
     for path in written:
