@@ -1,0 +1,8 @@
+# @package _global_
+# dqn on cartpole: the study's DQN settings (Table 2's MountainCar column, section 5), raw
+# rewards, 500 episodes (the study gives no DQN budget here; by episode 500 the
+# per-episode epsilon decay, 0.995, has brought epsilon to 0.08).
+defaults:
+  - override /env: cartpole
+  - override /method: dqn
+episodes: 500
