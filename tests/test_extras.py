@@ -15,6 +15,8 @@ MISSING = [
      'hydra/launcher=cluster needs the slurm extra, which is not installed: pip install -e ".[slurm]"'),
     (["-m", "hydra/sweeper=optuna", "eta=interval(0.1,10)"], "hydra_plugins.hydra_optuna_sweeper",
      'hydra/sweeper=optuna needs the optuna extra, which is not installed: pip install -e ".[optuna]"'),
+    (["env=pendulum", "env.id=InvertedPendulum-v5"], "mujoco",
+     'env.id=\'InvertedPendulum-v5\' needs the mujoco extra, which is not installed: pip install -e ".[mujoco]"'),
 ]
 
 

@@ -10,6 +10,7 @@ import torch
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.cli import check_command_line
 from torchrl_delight.study.config import ConfigError
+from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import make_actor, make_critic, make_q_network
 from torchrl_delight.study.replay import TransitionBuffer
 from torchrl_delight.study.trainers.dqn import copy_target, gradient_step
@@ -26,9 +27,10 @@ def population(members, *overrides, member_overrides=None):
     cfgs = [compose_config([f"seed={seed}", f"eta={eta}", *overrides, *own]) for (seed, eta), own in zip(members, member_overrides)]
     seeds = [seed for seed, _ in members]
     actor, critic = make_actor(4, 2, 32, seeds), make_critic(4, 32, seeds)
-    loss = make_pg_loss(cfgs, actor, critic)
+    task = describe(cfgs[0].env.id)
+    loss = make_pg_loss(cfgs, actor, critic, task)
     optimizer = MemberAdam([(actor.parameters(), 1e-2), (critic.parameters(), 1e-2)], len(members))
-    return loss, optimizer, make_collector(cfgs, actor)
+    return loss, optimizer, make_collector(cfgs, actor, task)
 
 
 @pytest.mark.parametrize("normalize", ["false", "true", "mixed"])

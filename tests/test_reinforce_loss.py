@@ -257,7 +257,7 @@ def test_called_with_plain_tensors_returns_out_keys_in_order():
         next_done=batch["next", "done"],
         next_terminated=batch["next", "terminated"],
     )
-    assert len(result) == len(loss.out_keys) == 9
+    assert len(result) == len(loss.out_keys) == 11
     assert isinstance(loss(batch), TensorDict)
 
 

@@ -142,8 +142,8 @@ def test_a_failing_job_does_not_stop_the_others(tmp_path):
 
 
 BAD_INPUTS = [
-    (["env=pong"], "env='pong' is not allowed: choose one of acrobot, cartpole, lunarlander, mountaincar"),
-    (["method=ppo"], "method='ppo' is not allowed: choose one of delight_dqn, dpg, dpg_shuffled, dqn, reinforce, reinforce_entropy"),
+    (["env=pong"], "env='pong' is not allowed: choose one of acrobot, cartpole, lunarlander, mountaincar, pendulum"),
+    (["method=a2c"], "method='a2c' is not allowed: choose one of delight_dqn, dpg, dpg_relative, dpg_shuffled, dqn, reinforce, reinforce_entropy"),
     (["eta=0"], "eta=0 is not allowed: must be a finite positive number"),
     (["eta=-1"], "eta=-1 is not allowed: must be a finite positive number"),
     (["eta=inf"], "eta=inf is not allowed: must be a finite positive number"),
@@ -152,7 +152,11 @@ BAD_INPUTS = [
     (["env.hidden=-3"], "env.hidden=-3 is not allowed: must be a positive integer"),
     (["env.lr_policy=0"], "env.lr_policy=0 is not allowed: must be a finite positive number"),
     (["env.lr_value=-1e-3"], "env.lr_value=-0.001 is not allowed: must be a finite positive number"),
-    (["method=dqn", "env.id=Pendulum-v1"], "method=dqn is not allowed on env.id='Pendulum-v1': its actions are not discrete"),
+    (["method=dqn", "env.id=Pendulum-v1"], "method=dqn is not allowed on env.id='Pendulum-v1': its actions are continuous and dqn needs discrete ones"),
+    (["env=pendulum", "method=reinforce_entropy"], "method.entropy_bonus='matched' is not allowed on env.id='Pendulum-v1': the tanh-Gaussian policy has no closed-form entropy"),
+    (["method.advantage=td"], "method.advantage='td' is not allowed: choose one of mc, gae"),
+    (["method.gae_lambda=2"], "method.gae_lambda=2 is not allowed: must be a number in [0, 1]"),
+    (["method.surprisal_clip=-1"], "method.surprisal_clip=-1 is not allowed: must be a finite positive number"),
     (["env=mountaincar", "env.reward_shaping=height"], "env.reward_shaping='height' is not allowed: choose one of none, speed, speed_height, speed_height_goal"),
     (["method=dqn", "method.diagnostics_every=0"], "method.diagnostics_every=0 is not allowed: must be a positive integer"),
     (["optim.fused=maybe"], "optim.fused='maybe' is not allowed: choose one of true, false"),

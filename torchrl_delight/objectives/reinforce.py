@@ -92,7 +92,10 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     and detached diagnostics: ``gate_mean``, ``gate_kept_fraction`` (share of
     terms with ``w > 1/2``), ``gate_std`` and ``gate_surprisal_corr`` (the spread of
     ``w`` and its correlation with ``l``), ``delight_mean``, ``surprisal_mean`` and
-    ``entropy`` (mean policy entropy on the batch; NaN where the distribution has none).
+    ``entropy`` (mean policy entropy on the batch; NaN where the distribution has none),
+    and for continuous actions ``surprisal_negative_fraction`` (the share of terms whose
+    density exceeded 1, ``l < 0``, before clipping) and ``surprisal_clipped_fraction``
+    (the share that ``surprisal_clip`` clipped).
 
     Examples:
         >>> import torch
@@ -119,7 +122,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         ... }, [batch])
         >>> out = loss(data)
         >>> sorted(out.keys())
-        ['delight_mean', 'entropy', 'gate_kept_fraction', 'gate_mean', 'gate_std', 'gate_surprisal_corr', 'loss_actor', 'loss_value', 'surprisal_mean']
+        ['delight_mean', 'entropy', 'gate_kept_fraction', 'gate_mean', 'gate_std', 'gate_surprisal_corr', 'loss_actor', 'loss_value', 'surprisal_clipped_fraction', 'surprisal_mean', 'surprisal_negative_fraction']
         >>> (out["loss_actor"] + out["loss_value"]).backward()
     """
 
@@ -132,7 +135,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
 
     default_keys = _AcceptedKeys
     loss_keys = ("loss_actor", "loss_value")
-    diagnostic_keys = DIAGNOSTIC_KEYS
+    # Continuous actions: how often -log pi(a|s) was negative (a density above 1) and how often clipped.
+    diagnostic_keys = (*DIAGNOSTIC_KEYS, "surprisal_negative_fraction", "surprisal_clipped_fraction")
 
     def __init__(
         self,
@@ -173,6 +177,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         mask = self._valid_mask(tensordict, like=log_prob)
         advantage = self._maybe_standardized(advantage, mask)
 
+        raw_ell = -log_prob.detach()
         ell = surprisal(log_prob.detach(), self.surprisal_clip)
         # The shuffled control gates each term by another term's surprisal of the same batch.
         gated_ell = shuffled(ell, mask, self.group_dims) if self.surprisal_pairing == "shuffled" else ell
@@ -190,7 +195,13 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         if value_clip_fraction is not None and not self.group_dims:  # one number for the whole batch: not per group
             out["value_clip_fraction"] = value_clip_fraction
         if diagnose:
-            out.update(gate_diagnostics(weight, chi, ell, mask, group_dims=self.group_dims))
+            clip = self.surprisal_clip
+            clipped = raw_ell.abs() > clip if clip is not None else torch.zeros_like(raw_ell, dtype=torch.bool)
+            out.update(gate_diagnostics(
+                weight, chi, ell, mask, group_dims=self.group_dims,
+                surprisal_negative_fraction=(raw_ell < 0).to(weight.dtype),
+                surprisal_clipped_fraction=clipped.to(weight.dtype),
+            ))
             out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
         return loss_output(self._selected(out))
 

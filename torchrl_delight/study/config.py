@@ -15,13 +15,16 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from torchrl_delight.study.envs import REWARD_SHAPINGS, describe
+from torchrl_delight.study.envs import REWARD_SHAPINGS, describe, needs_mujoco
 from torchrl_delight.arguments import ENTROPY_BONUSES, GATE_KINDS, SURPRISAL_PAIRINGS, TEMPERATURES, is_real_number
 from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
 
 FAMILIES = ("pg", "dqn")
 RESUME_MODES = (False, True, "auto")
 SHAPED_ENV_IDS = ("MountainCar-v0",)
+CONTINUOUS_SURPRISAL_CLIP = 10.0
+# mc: Monte-Carlo returns minus the value baseline (TD(1), the study's) | gae: TorchRL's GAE.
+ADVANTAGE_ESTIMATORS = ("mc", "gae")
 
 
 class ConfigError(ValueError):
@@ -33,6 +36,7 @@ EXTRA_MODULES = {
     "tensorboard": "tensorboard",
     "slurm": "hydra_plugins.hydra_submitit_launcher",
     "optuna": "hydra_plugins.hydra_optuna_sweeper",
+    "mujoco": "mujoco",
 }
 # Hydra config-group choices that come from a plugin of an extra.
 PLUGIN_CHOICES = {
@@ -150,9 +154,11 @@ def validate(cfg: DictConfig) -> None:
     _positive("method.temperature_floor", method.temperature_floor)
     if method.family == "pg":
         _choice("method.normalize_advantage", method.normalize_advantage, (True, False))
-        if method.surprisal_clip is not None:
+        if method.surprisal_clip not in (None, "auto"):
             _positive("method.surprisal_clip", method.surprisal_clip)
         _choice("method.loss_critic_type", method.loss_critic_type, ("l1", "l2", "smooth_l1"))
+        _choice("method.advantage", method.advantage, ADVANTAGE_ESTIMATORS)
+        _unit_interval("method.gae_lambda", method.gae_lambda)
         _choice("method.surprisal_pairing", method.surprisal_pairing, SURPRISAL_PAIRINGS)
         _choice("method.entropy_bonus", method.entropy_bonus, ENTROPY_BONUSES)
     else:
@@ -168,12 +174,40 @@ def validate(cfg: DictConfig) -> None:
         for key in ("alpha", "beta"):
             _unit_interval(f"buffer.{key}", cfg.buffer[key])
 
+    if needs_mujoco(env.id):
+        require("mujoco", f"env.id={env.id!r}")
     task = _task(env.id)
-    if task["n_actions"] is None:
+    if task["n_actions"] is None and task["action_size"] is None:
         raise ConfigError(
-            f"method={method.name} is not allowed on env.id={env.id!r}: its actions are not discrete "
-            "(train.py's agents need a Discrete action space)"
+            f"env.id={env.id!r} is not allowed: its actions are neither discrete nor a Box (train.py's agents need one of them)"
         )
+    if task["action_size"] is not None:
+        _check_continuous(cfg, task)
+
+
+def _check_continuous(cfg: DictConfig, task: dict) -> None:
+    """What a continuous (Box) task allows: policy-gradient methods with bounded actions."""
+    method, env_id = cfg.method, cfg.env.id
+    if method.family != "pg":
+        raise ConfigError(
+            f"method={method.name} is not allowed on env.id={env_id!r}: its actions are continuous and "
+            f"{method.family} needs discrete ones; use a policy-gradient method (dpg, reinforce)"
+        )
+    if method.entropy_bonus != "none":
+        raise ConfigError(
+            f"method.entropy_bonus={method.entropy_bonus!r} is not allowed on env.id={env_id!r}: the tanh-Gaussian "
+            "policy has no closed-form entropy; use none"
+        )
+    if not all(math.isfinite(x) for x in (*task["action_low"], *task["action_high"])):
+        raise ConfigError(f"env.id={env_id!r} is not allowed: its action bounds are not finite (the policy maps onto them)")
+
+
+def surprisal_clip(method: DictConfig, task: dict) -> float | None:
+    """``method.surprisal_clip`` as the loss takes it: ``auto`` is 10 on continuous tasks
+    (the paper's practice: a density above 1 gives a negative surprisal) and none on discrete ones."""
+    if method.surprisal_clip == "auto":
+        return CONTINUOUS_SURPRISAL_CLIP if task["action_size"] is not None else None
+    return None if method.surprisal_clip is None else float(method.surprisal_clip)
 
 
 def check_run_dir(run_dir: Path, resume) -> str:

@@ -9,10 +9,11 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict.nn import TensorDictModule
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
+from torchrl.data import Bounded as BoundedSpec
 from torchrl.data import Categorical as CategoricalSpec
-from torchrl.modules import ProbabilisticActor, QValueActor, ValueOperator
+from torchrl.modules import ProbabilisticActor, QValueActor, TanhNormal, ValueOperator
 
 
 # A member's critic is initialised from its seed plus this, so actor and critic differ.
@@ -94,6 +95,71 @@ def make_actor(n_obs: int, n_actions: int, hidden: int, seeds: list[int]) -> Pro
     )
 
 
+class MemberScale(nn.Module):
+    """``loc -> (loc, scale)`` with a state-independent scale per member and action dimension.
+
+    TorchRL's PPO MuJoCo example (``sota-implementations/ppo``) pairs a ``TanhNormal``
+    with ``tensordict.nn.AddStateIndependentNormalScale``; this is that, one learned
+    ``log_scale`` of shape ``[K, 1, action_size]`` per population (``scale =
+    exp(log_scale)``, initially ``exp(init)``), for ``loc`` of shape ``[K, N, d]``,
+    ``[K, d]`` or (one member) ``[d]``.
+    """
+
+    def __init__(self, members: int, action_size: int, init: float = 0.0):
+        super().__init__()
+        self.log_scale = nn.Parameter(torch.full((members, 1, action_size), float(init)))
+
+    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        log_scale = self.log_scale if loc.ndim == 3 else self.log_scale.reshape(loc.shape[:-1] + (-1,))
+        return loc, log_scale.exp().expand_as(loc)
+
+
+def make_gaussian_actor(
+    n_obs: int, low: list[float], high: list[float], hidden: int, seeds: list[int]
+) -> ProbabilisticActor:
+    """A tanh-squashed Gaussian policy onto ``[low, high]`` for each seed's member (actions ``"action"``, floats).
+
+    The mean comes from the study's network (:class:`StackedMLP`), the scale is
+    state-independent (:class:`MemberScale`); ``TanhNormal`` maps the Gaussian into the
+    task's bounds, so every action the environment sees is one the loss can score. Its
+    density can exceed 1 (``-log pi < 0``), which is what ``surprisal_clip`` is for.
+    """
+    action_size = len(low)
+    mean = TensorDictModule(StackedMLP(n_obs, hidden, action_size, seeds), in_keys=["observation"], out_keys=["loc"])
+    scale = TensorDictModule(MemberScale(len(seeds), action_size), in_keys=["loc"], out_keys=["loc", "scale"])
+    low_t, high_t = torch.tensor(low, dtype=torch.float32), torch.tensor(high, dtype=torch.float32)
+    return ProbabilisticActor(
+        TensorDictSequential(mean, scale),
+        in_keys=["loc", "scale"],
+        out_keys=["action"],
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": low_t, "high": high_t},
+        spec=BoundedSpec(low_t, high_t, shape=(action_size,)),
+        return_log_prob=True,
+    )
+
+
+def make_policy(task: dict, hidden: int, seeds: list[int]) -> ProbabilisticActor:
+    """The task's policy: a softmax over its discrete actions, or a tanh-Gaussian onto its bounds."""
+    if task["n_actions"] is not None:
+        return make_actor(task["observation_size"], task["n_actions"], hidden, seeds)
+    return make_gaussian_actor(task["observation_size"], task["action_low"], task["action_high"], hidden, seeds)
+
+
+def acting_policy(actor: ProbabilisticActor):
+    """A no-grad ``[K, N, obs]`` function for the fast collector: logits, or ``(loc, scale)`` of a Gaussian actor."""
+    forward = logits_module(actor).acting_forward()
+    inner = actor.module[0]
+    if not isinstance(inner, TensorDictSequential):
+        return forward
+    log_scale = inner.module[1].module.log_scale.detach()  # a view: optimizer steps update it in place
+
+    def act(x: torch.Tensor):
+        return forward(x), log_scale.exp()
+
+    return act
+
+
 def make_critic(n_obs: int, hidden: int, seeds: list[int]) -> ValueOperator:
     """A state-value network for each seed's member (seeded apart from the actor's)."""
     return ValueOperator(StackedMLP(n_obs, hidden, 1, [seed + CRITIC_SEED_OFFSET for seed in seeds]), in_keys=["observation"])
@@ -107,8 +173,10 @@ def make_q_network(n_obs: int, n_actions: int, hidden: int, seeds: list[int] = (
 
 
 def logits_module(actor: ProbabilisticActor) -> StackedMLP:
-    """The networks mapping observations to logits inside :func:`make_actor`'s actor."""
-    return actor.module[0].module
+    """The networks mapping observations to logits inside :func:`make_actor`'s actor
+    (to the Gaussian's mean inside :func:`make_gaussian_actor`'s)."""
+    inner = actor.module[0]
+    return inner.module[0].module if isinstance(inner, TensorDictSequential) else inner.module
 
 
 def q_module(q_network: QValueActor) -> nn.Module:

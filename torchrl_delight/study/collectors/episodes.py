@@ -17,6 +17,7 @@ from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
+from torchrl_delight.study.collectors.actions import CategoricalActions, TanhNormalActions
 from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
 from torchrl_delight.study.envs import shaped_reward
 from torchrl_delight.study.envs.slots import make_slots
@@ -27,15 +28,20 @@ ENV_SEED_STRIDE = 10_000
 
 
 class MemberDraws:
-    """Uniform draws in ``[0, 1)`` for each member from its own NumPy stream, taken in blocks.
+    """Uniform draws in ``[0, 1)`` (``kind="uniform"``) or standard normal ones
+    (``kind="normal"``) for each member from its own NumPy stream, taken in blocks.
 
-    ``Generator.random(n)`` gives the same numbers as ``n`` calls of ``random()``, so
-    drawing a block at a time (one NumPy call, not one per draw) gives every member
-    the draws it would get one at a time, whatever its neighbours consume.
+    ``Generator.random(n)`` gives the same numbers as ``n`` calls of ``random()`` (and
+    ``standard_normal`` likewise), so drawing a block at a time (one NumPy call, not
+    one per draw) gives every member the draws it would get one at a time, whatever
+    its neighbours consume.
     """
 
-    def __init__(self, seeds: list[int], block: int = 1024):
+    def __init__(self, seeds: list[int], block: int = 1024, kind: str = "uniform"):
+        if kind not in ("uniform", "normal"):
+            raise ValueError(f"kind must be 'uniform' or 'normal', got {kind!r}")
         self._rngs = [np.random.default_rng(seed) for seed in seeds]
+        self._kind = kind
         self._block = block
         self._draws = np.zeros((len(seeds), block), dtype=np.float32)
         self._next = np.full(len(seeds), block, dtype=np.int64)  # all used: the first take refills
@@ -62,7 +68,8 @@ class MemberDraws:
         self._room = self._block
 
     def _load(self, k: int, pending: np.ndarray) -> None:
-        fresh = self._rngs[k].random(self._block - len(pending)).astype(np.float32)
+        rng, n = self._rngs[k], self._block - len(pending)
+        fresh = (rng.random(n) if self._kind == "uniform" else rng.standard_normal(n)).astype(np.float32)
         self._draws[k] = np.concatenate([pending, fresh])
         self._next[k] = 0
 
@@ -79,10 +86,14 @@ class FastEpisodeCollector:
     """Runs each member's ``n_envs`` Gymnasium environments to the end of one episode each.
 
     A population's members (one per seed) are stepped side by side: one policy call
-    per step for all of them (``logits`` maps ``[K, n_envs, obs]`` to
-    ``[K, n_envs, actions]``, as :class:`~torchrl_delight.study.modules.StackedMLP`
-    and its ``acting_forward()`` do; it is called under ``torch.no_grad``), one
-    environment step per live episode (:func:`~torchrl_delight.study.envs.slots.make_slots`).
+    per step for all of them (``policy`` maps ``[K, n_envs, obs]`` to what ``actions``
+    reads: ``[K, n_envs, actions]`` logits for the default
+    :class:`~torchrl_delight.study.collectors.actions.CategoricalActions`, as
+    :class:`~torchrl_delight.study.modules.StackedMLP` and its ``acting_forward()``
+    give; ``(loc, scale)`` for
+    :class:`~torchrl_delight.study.collectors.actions.TanhNormalActions`; it is called
+    under ``torch.no_grad``), one environment step per live episode
+    (:func:`~torchrl_delight.study.envs.slots.make_slots`).
     Each member draws its actions from its own random stream (seeded by its seed) and
     its environments from their own seeds, so a member's episodes do not depend on its
     neighbours.
@@ -93,31 +104,34 @@ class FastEpisodeCollector:
     and ``("next", ...)`` with ``observation``, ``reward`` (shaped), ``true_reward``,
     ``done``, ``terminated``, ``truncated``, plus ``("collector", "traj_ids")`` and
     ``("collector", "mask")`` (false on padding, which TorchRL's losses skip).
-    Actions are sampled from ``softmax(logits)``, or its argmax if ``deterministic``.
+    Actions are sampled (``actions``' most likely one if ``deterministic``): integer
+    indices for a discrete task, ``[K, T, action_size]`` floats for a continuous one.
     """
 
     def __init__(
         self,
         env_id: str,
-        logits: Callable[[torch.Tensor], torch.Tensor],
+        policy: Callable[[torch.Tensor], object],
         seeds: list[int],
         n_envs: int = 1,
         reward_shaping: str = "none",
         deterministic: bool = False,
+        actions: CategoricalActions | TanhNormalActions | None = None,
     ):
         self.deterministic = deterministic
+        self.sampler = CategoricalActions() if actions is None else actions
         self.n_envs = n_envs
         n_slots = len(seeds) * n_envs
         self.envs = make_slots(env_id, n_slots)  # member k's environment i is slot k * n_envs + i
-        self.logits = logits
+        self.policy = policy
         self.reward_shaping = reward_shaping
         self._reset_seeds = [[seed + ENV_SEED_STRIDE * i for i in range(n_envs)] for seed in seeds]
-        self._draws = MemberDraws(seeds)
+        self._draws = MemberDraws(seeds, kind=self.sampler.draw_kind)
         self._episodes_started = [0] * len(seeds)
         max_steps = self.envs.max_episode_steps or 100_000
         # Time-major: step t of every slot's episode is row t (all a batch's episodes start together).
         self._obs = np.zeros((max_steps + 1, n_slots, self.envs.observation_size), dtype=np.float32)
-        self._action = np.zeros((max_steps, n_slots), dtype=np.int64)
+        self._action = self.sampler.storage(max_steps, n_slots)
         self._true_reward = np.zeros((max_steps, n_slots), dtype=np.float32)
         # Without shaping the reward learned from is the true one: one array serves both.
         self._reward = self._true_reward if reward_shaping == "none" else np.zeros_like(self._true_reward)
@@ -175,15 +189,14 @@ class FastEpisodeCollector:
 
     def _actions(self, observation: np.ndarray, live: np.ndarray) -> np.ndarray:
         """The live slots' actions from one policy call (every slot's ``observation``); member k's draws come from its stream."""
-        logits = self.logits(torch.from_numpy(observation).view(self.members, self.n_envs, -1))
-        n_actions = logits.shape[-1]
+        output = self.policy(torch.from_numpy(observation).view(self.members, self.n_envs, -1))
         if self.deterministic:
-            return logits.argmax(-1).view(-1).numpy()[live]
-        cumulative = logits.softmax(-1).cumsum(-1).view(-1, n_actions).numpy()[live]
-        uniform = self._draws.take(live // self.n_envs if self.n_envs > 1 else live, self.n_envs)
-        # Inverse-CDF sampling: the first action whose cumulative probability exceeds u.
-        index = (cumulative < uniform[:, None]).sum(-1)
-        return np.minimum(index, n_actions - 1)
+            return self.sampler(output, live, None)
+        members = live // self.n_envs if self.n_envs > 1 else live
+        per_action = self.sampler.draws_per_action
+        if per_action > 1:  # an action's draws are consecutive in its member's stream
+            members = np.repeat(members, per_action)
+        return self.sampler(output, live, self._draws.take(members, self.n_envs * per_action))
 
     def _as_tensordict(self, counts: list[int], lengths: np.ndarray) -> TensorDictBase:
         horizon = max(max(int(lengths[k, :n].sum()) for k, n in enumerate(counts)), 1)
@@ -191,7 +204,7 @@ class FastEpisodeCollector:
         obs_size = self._obs.shape[-1]
         observation = np.zeros((K, horizon, obs_size), dtype=np.float32)
         next_observation = np.zeros_like(observation)
-        action = np.zeros((K, horizon), dtype=np.int64)
+        action = np.zeros((K, horizon, *self._action.shape[2:]), dtype=self._action.dtype)
         reward = np.zeros((K, horizon, 1), dtype=np.float32)
         true_reward = np.zeros_like(reward)
         terminated = np.ones((K, horizon, 1), dtype=np.bool_)  # padding: a terminal step, masked out

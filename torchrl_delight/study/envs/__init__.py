@@ -4,10 +4,10 @@ This package's own namespace imports no torch (the command-line check uses it); 
 TorchRL transform lives in :mod:`torchrl_delight.study.envs.transforms`.
 """
 
-from torchrl_delight.study.envs.tasks import describe, env_rng_state, make_gym_env, set_env_rng_state
+from torchrl_delight.study.envs.tasks import describe, env_rng_state, make_gym_env, needs_mujoco, set_env_rng_state
 from torchrl_delight.study.envs.shaping import GOAL_BONUS, REWARD_SHAPINGS, shaped_reward, terrain_height
 
 __all__ = [
-    "GOAL_BONUS", "REWARD_SHAPINGS", "describe", "env_rng_state", "make_gym_env", "set_env_rng_state",
+    "GOAL_BONUS", "REWARD_SHAPINGS", "describe", "env_rng_state", "make_gym_env", "needs_mujoco", "set_env_rng_state",
     "shaped_reward", "terrain_height",
 ]

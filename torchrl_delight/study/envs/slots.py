@@ -40,7 +40,8 @@ class GymSlots:
         reward = np.empty(n, dtype=np.float64)
         terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
         envs = self.envs
-        for j, (slot, action) in enumerate(zip(slots.tolist(), actions.tolist())):
+        # Discrete actions go as Python ints; a continuous action as its row (a float32 array).
+        for j, (slot, action) in enumerate(zip(slots.tolist(), actions.tolist() if actions.ndim == 1 else actions)):
             obs[j], reward[j], terminated[j], truncated[j], _ = envs[slot].step(action)
         return obs, reward, terminated, truncated
 

@@ -7,6 +7,7 @@ from omegaconf import DictConfig
 from torchrl.objectives import ValueEstimators
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
+from torchrl_delight.study.config import surprisal_clip
 
 
 def per_member(values: list):
@@ -14,11 +15,12 @@ def per_member(values: list):
     return values[0] if all(value == values[0] for value in values) else list(values)
 
 
-def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
+def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> DelightReinforceLoss:
     """One loss for a population's members (a batch's first dimension): each its own eta,
     threshold, gate kind and advantage standardisation.
 
-    Members share everything else (the sweeper groups only runs that do).
+    Members share everything else (the sweeper groups only runs that do). ``task`` is
+    :func:`~torchrl_delight.study.envs.describe`'s (``surprisal_clip=auto`` reads it).
     """
     method = cfgs[0].method
     loss = DelightReinforceLoss(
@@ -27,7 +29,7 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
         eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
         gate=per_member([cfg.method.gate for cfg in cfgs]),
         threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
-        surprisal_clip=method.surprisal_clip,
+        surprisal_clip=surprisal_clip(method, task),
         temperature=method.temperature,
         temperature_floor=float(method.temperature_floor),
         surprisal_pairing=method.surprisal_pairing,
@@ -36,8 +38,10 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic) -> DelightReinforceLoss:
         loss_critic_type=method.loss_critic_type,
         group_dims=1,
     )
-    # TD(1) on whole episodes: Monte-Carlo returns minus the value baseline (the study's setting).
-    loss.make_value_estimator(ValueEstimators.TD1, gamma=cfgs[0].env.gamma)
+    if method.advantage == "gae":
+        loss.make_value_estimator(ValueEstimators.GAE, gamma=cfgs[0].env.gamma, lmbda=float(method.gae_lambda))
+    else:  # TD(1) on whole episodes: Monte-Carlo returns minus the value baseline (the study's setting)
+        loss.make_value_estimator(ValueEstimators.TD1, gamma=cfgs[0].env.gamma)
     return loss
 
 

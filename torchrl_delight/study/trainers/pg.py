@@ -7,25 +7,29 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from torchrl_delight.study.collectors import FastEpisodeCollector, TorchRLEpisodeCollector
+from torchrl_delight.study.collectors import FastEpisodeCollector, TanhNormalActions, TorchRLEpisodeCollector
 from torchrl_delight.study.envs import describe
-from torchrl_delight.study.modules import logits_module, make_actor, make_critic
+from torchrl_delight.study.modules import acting_policy, make_critic, make_policy
 from torchrl_delight.study.trainers.losses import make_pg_loss
 from torchrl_delight.study.trainers.members import MemberState
 from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads
 from torchrl_delight.study.trainers.runbook import RunBook, columns_for
 from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
 
-LOSS_COLUMNS = ["loss_actor", "loss_value"]
+# Beside the base columns: the losses, and how often a continuous policy's surprisal was negative or clipped.
+COLUMNS = ["loss_actor", "loss_value", "surprisal_negative_fraction", "surprisal_clipped_fraction"]
 
 
-def make_collector(cfgs: list[DictConfig], actor):
+def make_collector(cfgs: list[DictConfig], actor, task: dict):
     first = cfgs[0]
     if first.collector == "torchrl":
         (cfg,) = cfgs  # solo runs only (checked with the config)
         return TorchRLEpisodeCollector(cfg.env.id, actor, cfg.episodes_per_batch, cfg.env.reward_shaping, cfg.seed)
     seeds = [cfg.seed for cfg in cfgs]
-    return FastEpisodeCollector(first.env.id, logits_module(actor).acting_forward(), seeds, first.episodes_per_batch, first.env.reward_shaping)
+    actions = TanhNormalActions(task["action_low"], task["action_high"]) if task["n_actions"] is None else None
+    return FastEpisodeCollector(
+        first.env.id, acting_policy(actor), seeds, first.episodes_per_batch, first.env.reward_shaping, actions=actions
+    )
 
 
 def update(loss, optimizer, batch, active: list[bool]) -> list[dict]:
@@ -43,16 +47,16 @@ def train_pg(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) ->
     seed_everything(first.seed, first.threads)
     task = describe(first.env.id)
     seeds = [cfg.seed for cfg in cfgs]
-    actor = make_actor(task["observation_size"], task["n_actions"], first.env.hidden, seeds)
+    actor = make_policy(task, first.env.hidden, seeds)
     critic = make_critic(task["observation_size"], first.env.hidden, seeds)
-    loss = make_pg_loss(cfgs, actor, critic)
+    loss = make_pg_loss(cfgs, actor, critic, task)
     optimizer = MemberAdam(
         [(actor.parameters(), first.env.lr_policy), (critic.parameters(), first.env.lr_value)], len(cfgs), fused=first.optim.fused
     )
-    collector = make_collector(cfgs, actor)
+    collector = make_collector(cfgs, actor, task)
     params = [*actor.parameters(), *critic.parameters()]
     books = [
-        RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS), {"member": MemberState(k, params, optimizer, collector=collector)})
+        RunBook(cfg, run_dir, columns_for(COLUMNS), {"member": MemberState(k, params, optimizer, collector=collector)})
         for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
     ]
     for k, book in enumerate(books):  # restores each member from its checkpoint when resuming
