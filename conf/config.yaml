@@ -8,6 +8,7 @@ defaults:
 seed: 0
 eta: 1.0                 # gate temperature (the study fixes 1.0)
 episodes: null           # null: the task's own budget (the study's Table 2)
+env_steps: null          # null: the task's own step budget, if it has one; training stops at whichever budget comes first
 episodes_per_batch: 1    # policy-gradient methods: complete episodes per update, stepped side by side
 collector: fast          # fast: plain Gymnasium stepping, TorchRL batches | torchrl: TorchRL's Collector + GymEnv
 device: cpu

@@ -110,3 +110,11 @@ def test_a_pendulum_run_logs_the_surprisal_diagnostics(tmp_path):
     train_in_process(tmp_path / "tight", "env=pendulum", "episodes=3", "method.surprisal_clip=0.5")
     assert all(float(r["surprisal_clipped_fraction"]) > 0.5 for r in metrics(tmp_path / "tight"))
     assert all(float(r["surprisal_mean"]) <= 0.5 for r in metrics(tmp_path / "tight"))
+
+
+def test_a_step_budget_stops_at_the_end_of_the_episode_that_reaches_it(tmp_path):
+    result = train_in_process(tmp_path / "steps", "env=pendulum", "env_steps=1100")
+    assert (result["episodes"], result["env_steps"]) == (6, 1200)
+    # Whichever budget comes first: three episodes before 200,000 steps.
+    result = train_in_process(tmp_path / "episodes", "env=pendulum", "episodes=3")
+    assert (result["episodes"], result["env_steps"]) == (3, 600)

@@ -154,6 +154,8 @@ BAD_INPUTS = [
     (["env.lr_value=-1e-3"], "env.lr_value=-0.001 is not allowed: must be a finite positive number"),
     (["method=dqn", "env.id=Pendulum-v1"], "method=dqn is not allowed on env.id='Pendulum-v1': its actions are continuous and dqn needs discrete ones"),
     (["env=pendulum", "method=reinforce_entropy"], "method.entropy_bonus='matched' is not allowed on env.id='Pendulum-v1': the tanh-Gaussian policy has no closed-form entropy"),
+    (["env_steps=0"], "env_steps=0 is not allowed: must be a positive integer"),
+    (["env=pendulum", "env.env_steps=null"], "env.episodes=None is not allowed with env.env_steps=None: env=pendulum needs a budget"),
     (["method.advantage=td"], "method.advantage='td' is not allowed: choose one of mc, gae"),
     (["method.gae_lambda=2"], "method.gae_lambda=2 is not allowed: must be a number in [0, 1]"),
     (["method.surprisal_clip=-1"], "method.surprisal_clip=-1 is not allowed: must be a finite positive number"),

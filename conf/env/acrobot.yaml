@@ -2,6 +2,7 @@
 name: acrobot
 id: Acrobot-v1
 episodes: 1500
+env_steps: null       # no step budget: the episode budget above decides
 gamma: 0.99
 hidden: 128
 lr_policy: 1.0e-3

@@ -103,11 +103,22 @@ def _task(env_id: str) -> dict:
         raise ConfigError(f"env.id={env_id!r} is not a Gymnasium environment this install can make ({type(error).__name__})") from None
 
 
+def budget(cfg) -> tuple[int | None, int | None]:
+    """A run's budget: (episodes, env steps), each None where there is none; it stops at
+    whichever comes first (an episode in progress is finished). ``episodes`` and
+    ``env_steps`` override the task's own ``env.episodes`` and ``env.env_steps``."""
+    env = cfg["env"]
+    episodes = cfg["episodes"] if cfg["episodes"] is not None else env.get("episodes")
+    steps = cfg.get("env_steps") if cfg.get("env_steps") is not None else env.get("env_steps")
+    return (None if episodes is None else int(episodes)), (None if steps is None else int(steps))
+
+
 def validate(cfg: DictConfig) -> None:
     """Raise :class:`ConfigError` for the first value of ``cfg`` that training would reject."""
     _positive("eta", cfg.eta)
-    if cfg.episodes is not None:
-        _positive("episodes", cfg.episodes, integer=True)
+    for key in ("episodes", "env_steps"):
+        if cfg[key] is not None:
+            _positive(key, cfg[key], integer=True)
     _non_negative_int("seed", cfg.seed)
     _positive("episodes_per_batch", cfg.episodes_per_batch, integer=True)
     _positive("threads", cfg.threads, integer=True)
@@ -133,7 +144,11 @@ def validate(cfg: DictConfig) -> None:
         )
 
     env = cfg.env
-    _positive("env.episodes", env.episodes, integer=True)
+    for key in ("episodes", "env_steps"):
+        if env[key] is not None:
+            _positive(f"env.{key}", env[key], integer=True)
+    if budget(cfg) == (None, None):
+        raise ConfigError(f"env.episodes=None is not allowed with env.env_steps=None: env={env.name} needs a budget (either, or both)")
     _positive("env.hidden", env.hidden, integer=True)
     _positive("env.lr_policy", env.lr_policy)
     _positive("env.lr_value", env.lr_value)

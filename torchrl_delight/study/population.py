@@ -25,7 +25,7 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from torchrl_delight.study.config import check_run_dir
+from torchrl_delight.study.config import budget, check_run_dir
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.runlog import atomic_write_text
 
@@ -58,11 +58,13 @@ STEP_COST = {"pg": 1.0, "dqn": 10.0}
 
 
 def expected_cost(group: list[dict]) -> float:
-    """A rough cost of training ``group``: members x episodes x steps per episode x the family's step cost."""
+    """A rough cost of training ``group``: members x env steps (its budget's) x the family's step cost."""
     cfg = group[0]["config"]
-    episodes = cfg["episodes"] if cfg["episodes"] is not None else cfg["env"]["episodes"]
-    steps = describe(cfg["env"]["id"])["max_episode_steps"] or 1000
-    return len(group) * episodes * steps * STEP_COST.get(cfg["method"]["family"], 1.0)
+    episodes, steps = budget(cfg)
+    if episodes is not None:
+        longest = episodes * (describe(cfg["env"]["id"])["max_episode_steps"] or 1000)
+        steps = longest if steps is None else min(steps, longest)
+    return len(group) * steps * STEP_COST.get(cfg["method"]["family"], 1.0)
 
 
 def arm(config: dict) -> tuple:

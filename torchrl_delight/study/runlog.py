@@ -158,11 +158,14 @@ def read_summary(run_dir: Path) -> dict | None:
 
 
 class Progress:
-    """A tqdm bar on a terminal; otherwise a plain line every ``every`` episodes."""
+    """A tqdm bar on a terminal; otherwise a plain line every ``every`` episodes.
 
-    def __init__(self, total: int, initial: int = 0, enabled: bool = True, label: str = ""):
+    ``total`` is the episode budget; None under a step budget alone (a line every 50 episodes).
+    """
+
+    def __init__(self, total: int | None, initial: int = 0, enabled: bool = True, label: str = ""):
         self.total, self.label = total, label
-        self.every = max(1, total // 20)
+        self.every = max(1, total // 20) if total else 50
         self._start, self._steps = time.perf_counter(), 0
         self._bar = None
         if enabled and sys.stderr.isatty():
@@ -179,7 +182,7 @@ class Progress:
             self._bar.set_postfix(mean50=f"{row['mean50_return']:.1f}", steps_s=f"{rate:.0f}", refresh=False)
         elif self.enabled and (row["episode"] % self.every == 0 or row["episode"] == self.total):
             print(
-                f"{self.label} episode {row['episode']}/{self.total} mean50_return={row['mean50_return']:.2f} "
+                f"{self.label} episode {row['episode']}/{self.total or '?'} mean50_return={row['mean50_return']:.2f} "
                 f"mean50_length={row['mean50_length']:.1f} steps/s={rate:.0f}",
                 flush=True,
             )

@@ -65,7 +65,7 @@ def train_pg(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) ->
     with fewer_gc_pauses():
         while not all(book.done for book in books):
             # The last batch may be smaller, so that every episode trained on is logged.
-            counts = [max(0, min(cfg.episodes_per_batch, book.total_episodes - book.episode)) for cfg, book in zip(cfgs, books)]
+            counts = [int(min(cfg.episodes_per_batch, book.episodes_left())) for cfg, book in zip(cfgs, books)]
             batch, stats = collector.collect(counts)
             diagnostics = update(loss, optimizer, batch, [n > 0 for n in counts])
             for book, member_stats, member_diagnostics in zip(books, stats, diagnostics):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_delight.study.config import ConfigError
+from torchrl_delight.study.config import ConfigError, budget
 from torchrl_delight.study.runlog import BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, unreadable_checkpoint, write_summary
 from torchrl_delight.study.trainers.checkpoints import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 
@@ -55,11 +55,20 @@ class RunBook:
 
     def __post_init__(self) -> None:
         # Read once: a population's loop asks every member whether it is done on every step.
-        self.total_episodes = int(self.cfg.episodes if self.cfg.episodes is not None else self.cfg.env.episodes)
+        self.total_episodes, self.total_env_steps = budget(self.cfg)
 
     @property
     def done(self) -> bool:
-        return self.episode >= self.total_episodes
+        """The episode budget or the step budget is reached (whichever the run has, the first)."""
+        return (self.total_episodes is not None and self.episode >= self.total_episodes) or (
+            self.total_env_steps is not None and self.env_steps >= self.total_env_steps
+        )
+
+    def episodes_left(self) -> float:
+        """Episodes the episode budget still allows (infinite under a step budget alone; 0 once done)."""
+        if self.done:
+            return 0
+        return float("inf") if self.total_episodes is None else self.total_episodes - self.episode
 
     def elapsed(self) -> float:
         """Seconds the run has trained; a finished one stops counting (its population may go on)."""
