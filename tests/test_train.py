@@ -142,8 +142,8 @@ def test_a_failing_job_does_not_stop_the_others(tmp_path):
 
 
 BAD_INPUTS = [
-    (["env=pong"], "env='pong' is not allowed: choose one of acrobot, cartpole, lunarlander, mountaincar, pendulum"),
-    (["method=a2c"], "method='a2c' is not allowed: choose one of delight_dqn, dpg, dpg_relative, dpg_shuffled, dqn, reinforce, reinforce_entropy"),
+    (["env=pong"], "env='pong' is not allowed: choose one of acrobot, cartpole, halfcheetah, inverted_double_pendulum, inverted_pendulum, lunarlander, lunarlander_continuous, mountaincar, pendulum"),
+    (["method=a2c"], "method='a2c' is not allowed: choose one of delight_dqn, dpg, dpg_relative, dpg_shuffled, dqn, ppo, reinforce, reinforce_entropy"),
     (["eta=0"], "eta=0 is not allowed: must be a finite positive number"),
     (["eta=-1"], "eta=-1 is not allowed: must be a finite positive number"),
     (["eta=inf"], "eta=inf is not allowed: must be a finite positive number"),
@@ -156,6 +156,10 @@ BAD_INPUTS = [
     (["env=pendulum", "method=reinforce_entropy"], "method.entropy_bonus='matched' is not allowed on env.id='Pendulum-v1': the tanh-Gaussian policy has no closed-form entropy"),
     (["env_steps=0"], "env_steps=0 is not allowed: must be a positive integer"),
     (["env=pendulum", "env.env_steps=null"], "env.episodes=None is not allowed with env.env_steps=None: env=pendulum needs a budget"),
+    (["method=ppo"], "method=ppo is not allowed on env.id='CartPole-v1': PPO is configured for the continuous tasks only"),
+    (["env=pendulum", "method=ppo", "method.minibatch_size=4096"], "method.minibatch_size=4096 is not allowed: must be at most method.rollout_steps (2048)"),
+    (["env=pendulum", "method=ppo", "method.epochs=0"], "method.epochs=0 is not allowed: must be a positive integer"),
+    (["env=pendulum", "method=ppo", "method.entropy_coef=-0.1"], "method.entropy_coef=-0.1 is not allowed: must be a finite number >= 0"),
     (["method.advantage=td"], "method.advantage='td' is not allowed: choose one of mc, gae"),
     (["method.gae_lambda=2"], "method.gae_lambda=2 is not allowed: must be a number in [0, 1]"),
     (["method.surprisal_clip=-1"], "method.surprisal_clip=-1 is not allowed: must be a finite positive number"),
@@ -245,6 +249,9 @@ def test_new_run_over_an_existing_one_is_refused_and_leaves_it_intact(tmp_path):
 def test_default_command_reaches_every_task_and_method():
     for env in ("cartpole", "lunarlander", "acrobot", "mountaincar"):
         for method in ("dpg", "reinforce", "delight_dqn", "dqn"):
+            assert check_command_line([f"env={env}", f"method={method}", "hydra.run.dir=/nonexistent/x"], CONFIG_DIR) == 1
+    for env in ("pendulum", "lunarlander_continuous", "inverted_pendulum", "inverted_double_pendulum", "halfcheetah"):
+        for method in ("dpg", "reinforce", "ppo"):
             assert check_command_line([f"env={env}", f"method={method}", "hydra.run.dir=/nonexistent/x"], CONFIG_DIR) == 1
 
 

@@ -82,6 +82,10 @@ def _train(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards: list) -> 
         from torchrl_delight.study.trainers.pg import train_pg
 
         return train_pg(cfgs, run_dirs, tensorboards)
+    if cfgs[0].method.family == "ppo":
+        from torchrl_delight.study.trainers.ppo import train_ppo
+
+        return train_ppo(cfgs, run_dirs, tensorboards)
     from torchrl_delight.study.trainers.dqn import train_dqn
 
     return train_dqn(cfgs, run_dirs, tensorboards)

@@ -19,7 +19,7 @@ from torchrl_delight.study.envs import REWARD_SHAPINGS, describe, needs_mujoco
 from torchrl_delight.arguments import ENTROPY_BONUSES, GATE_KINDS, SURPRISAL_PAIRINGS, TEMPERATURES, is_real_number
 from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
 
-FAMILIES = ("pg", "dqn")
+FAMILIES = ("pg", "dqn", "ppo")
 RESUME_MODES = (False, True, "auto")
 SHAPED_ENV_IDS = ("MountainCar-v0",)
 CONTINUOUS_SURPRISAL_CLIP = 10.0
@@ -162,11 +162,14 @@ def validate(cfg: DictConfig) -> None:
 
     method = cfg.method
     _choice("method.family", method.family, FAMILIES)
-    _choice("method.gate", method.gate, GATE_KINDS)
-    if not (is_real_number(method.threshold) and math.isfinite(method.threshold)):
-        raise ConfigError(f"method.threshold={method.threshold!r} is not allowed: must be a finite number")
-    _choice("method.temperature", method.temperature, TEMPERATURES)
-    _positive("method.temperature_floor", method.temperature_floor)
+    if method.family == "ppo":
+        _check_ppo(method)
+    else:
+        _choice("method.gate", method.gate, GATE_KINDS)
+        if not (is_real_number(method.threshold) and math.isfinite(method.threshold)):
+            raise ConfigError(f"method.threshold={method.threshold!r} is not allowed: must be a finite number")
+        _choice("method.temperature", method.temperature, TEMPERATURES)
+        _positive("method.temperature_floor", method.temperature_floor)
     if method.family == "pg":
         _choice("method.normalize_advantage", method.normalize_advantage, (True, False))
         if method.surprisal_clip not in (None, "auto"):
@@ -176,7 +179,7 @@ def validate(cfg: DictConfig) -> None:
         _unit_interval("method.gae_lambda", method.gae_lambda)
         _choice("method.surprisal_pairing", method.surprisal_pairing, SURPRISAL_PAIRINGS)
         _choice("method.entropy_bonus", method.entropy_bonus, ENTROPY_BONUSES)
-    else:
+    elif method.family == "dqn":
         _choice("method.loss_function", method.loss_function, ("l1", "l2", "smooth_l1"))
         _positive("method.target_update_episodes", method.target_update_episodes, integer=True)
         _non_negative_int("method.learning_starts", method.learning_starts)
@@ -198,16 +201,41 @@ def validate(cfg: DictConfig) -> None:
         )
     if task["action_size"] is not None:
         _check_continuous(cfg, task)
+    elif method.family == "ppo":
+        raise ConfigError(
+            f"method={method.name} is not allowed on env.id={env.id!r}: PPO is configured for the continuous tasks "
+            "only (pendulum, lunarlander_continuous and the MuJoCo ones); use dpg or reinforce"
+        )
+
+
+def _check_ppo(method: DictConfig) -> None:
+    for key in ("rollout_steps", "epochs", "minibatch_size"):
+        _positive(f"method.{key}", method[key], integer=True)
+    if method.minibatch_size > method.rollout_steps:
+        raise ConfigError(
+            f"method.minibatch_size={method.minibatch_size!r} is not allowed: must be at most method.rollout_steps ({method.rollout_steps})"
+        )
+    for key in ("lr", "clip_epsilon", "max_grad_norm"):
+        _positive(f"method.{key}", method[key])
+    for key in ("critic_coef", "entropy_coef"):
+        if not (is_real_number(method[key]) and math.isfinite(method[key]) and method[key] >= 0):
+            raise ConfigError(f"method.{key}={method[key]!r} is not allowed: must be a finite number >= 0")
+    _unit_interval("method.gae_lambda", method.gae_lambda)
+    _choice("method.anneal_lr", method.anneal_lr, (True, False))
+    _choice("method.normalize_advantage", method.normalize_advantage, (True, False))
+    _choice("method.loss_critic_type", method.loss_critic_type, ("l1", "l2", "smooth_l1"))
 
 
 def _check_continuous(cfg: DictConfig, task: dict) -> None:
     """What a continuous (Box) task allows: policy-gradient methods with bounded actions."""
     method, env_id = cfg.method, cfg.env.id
-    if method.family != "pg":
+    if method.family == "dqn":
         raise ConfigError(
             f"method={method.name} is not allowed on env.id={env_id!r}: its actions are continuous and "
-            f"{method.family} needs discrete ones; use a policy-gradient method (dpg, reinforce)"
+            f"{method.family} needs discrete ones; use a policy-gradient method (dpg, reinforce, ppo)"
         )
+    if method.family == "ppo":
+        return
     if method.entropy_bonus != "none":
         raise ConfigError(
             f"method.entropy_bonus={method.entropy_bonus!r} is not allowed on env.id={env_id!r}: the tanh-Gaussian "

@@ -1,10 +1,11 @@
-"""The study's two losses built from a run's config."""
+"""The study's losses built from a run's config: the two delight losses, and TorchRL's
+ClipPPOLoss for the PPO reference arm."""
 
 from __future__ import annotations
 
 import torch
 from omegaconf import DictConfig
-from torchrl.objectives import ValueEstimators
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 from torchrl_delight.study.config import surprisal_clip
@@ -63,4 +64,27 @@ def make_dqn_loss(cfgs: list[DictConfig], q_network) -> DelightDQNLoss:
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfgs[0].env.gamma)
     loss.loss_mask_key = None  # replay batches are single transitions: nothing is padded
+    return loss
+
+
+def make_ppo_loss(cfgs: list[DictConfig], actor, critic) -> ClipPPOLoss:
+    """TorchRL's ``ClipPPOLoss`` with its GAE, unchanged, for a population's members.
+
+    Per-sample losses (``reduction="none"``), so that each member's loss is its own
+    minibatch mean, and advantages standardised per member (dimension 0 excluded).
+    """
+    method = cfgs[0].method
+    loss = ClipPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=float(method.clip_epsilon),
+        entropy_bonus=float(method.entropy_coef) > 0,
+        entropy_coeff=float(method.entropy_coef),
+        critic_coeff=float(method.critic_coef),
+        loss_critic_type=method.loss_critic_type,
+        normalize_advantage=bool(method.normalize_advantage),
+        normalize_advantage_exclude_dims=(0,),
+        reduction="none",
+    )
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=cfgs[0].env.gamma, lmbda=float(method.gae_lambda))
     return loss

@@ -13,6 +13,19 @@ import torch
 from torch.optim import adam as _adam_module
 
 
+@torch.no_grad()
+def clip_member_grad_norms(params: list[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """``torch.nn.utils.clip_grad_norm_`` for each member of stacked ``[K, ...]`` parameters
+    on its own: member k's gradients (its slices of every parameter) are scaled to a norm
+    of at most ``max_norm``, as its solo run's would be. Returns the K norms before clipping."""
+    grads = [p.grad for p in params if p.grad is not None]
+    norms = torch.stack([g.reshape(g.shape[0], -1).square().sum(1) for g in grads]).sum(0).sqrt()
+    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.reshape(-1, *(1,) * (g.ndim - 1)))
+    return norms
+
+
 def clear_grads(optimizer) -> None:
     """``optimizer.zero_grad()`` (set to None) without its per-call overhead (~30 us here)."""
     for group in optimizer.param_groups:
@@ -44,6 +57,7 @@ class MemberAdam:
         self.exp_avg = {}
         self.exp_avg_sq = {}
         self.counts = [0] * members  # steps taken, per member
+        self.lr_scale = 1.0  # every group's learning rate times this (a schedule, e.g. PPO's annealing)
         for params, _ in self.groups:
             for param in params:
                 if param.shape[0] != members:
@@ -78,7 +92,7 @@ class MemberAdam:
             _adam_module.adam(
                 list(param), list(grad), list(exp_avg), list(exp_avg_sq), [], steps,
                 foreach=False, fused=self.fused or None, amsgrad=False, beta1=self.betas[0], beta2=self.betas[1],
-                lr=lr, weight_decay=0.0, eps=self.eps, maximize=False,
+                lr=lr * self.lr_scale, weight_decay=0.0, eps=self.eps, maximize=False,
             )
         for k in members:
             counts[k] += 1
