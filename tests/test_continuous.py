@@ -1,11 +1,14 @@
 """Continuous actions: the tanh-Gaussian actor through the loss, the collector and train.py."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
 
 from torchrl_delight import DelightReinforceLoss
+from torchrl_delight.study.app import run_population
 from torchrl_delight.study.collectors import FastEpisodeCollector, TanhNormalActions
 from torchrl_delight.study.collectors.episodes import MemberDraws
 from torchrl_delight.study.config import surprisal_clip
@@ -118,3 +121,24 @@ def test_a_step_budget_stops_at_the_end_of_the_episode_that_reaches_it(tmp_path)
     # Whichever budget comes first: three episodes before 200,000 steps.
     result = train_in_process(tmp_path / "episodes", "env=pendulum", "episodes=3")
     assert (result["episodes"], result["env_steps"]) == (3, 600)
+
+
+def train_members(tmp_path, name, seeds, *overrides):
+    cfgs = [compose_config([f"seed={seed}", *overrides]) for seed in seeds]
+    dirs = [Path(tmp_path) / name / f"seed={seed}" for seed in seeds]
+    run_population(cfgs, dirs)
+    return dirs
+
+
+@pytest.mark.parametrize("method", ["dpg", "ppo"])
+def test_a_continuous_member_does_not_depend_on_its_neighbours(tmp_path, method):
+    budget = ["env=pendulum", f"method={method}", "env_steps=4096", "method.epochs=2"] if method == "ppo" else [
+        "env=pendulum", "method=dpg", "episodes=12"]
+    alone = train_members(tmp_path, "alone", [1], *budget)[0]
+    among = train_members(tmp_path, "crowd", [0, 2, 1], *budget)[-1]
+    rows_alone, rows_among = metrics(alone), metrics(among)
+    assert len(rows_alone) == len(rows_among) > 0
+    keys = ("return", "loss_objective", "loss_critic") if method == "ppo" else ("return", "loss_actor", "loss_value", "gate_mean")
+    for a, b in zip(rows_alone, rows_among):
+        for key in keys:  # the same episodes; float rounding apart (batched kernels round by batch size)
+            assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-3, abs=1e-5), key

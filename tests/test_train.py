@@ -208,6 +208,10 @@ def test_the_control_preset_checks_every_run_it_would_train():
     assert check_command_line(["-m", "+experiment=eta_controls"], CONFIG_DIR) == 10 * 2 * 2 * 8
 
 
+def test_the_continuous_preset_checks_every_run_it_would_train():
+    assert check_command_line(["-m", "+experiment=continuous"], CONFIG_DIR) == 5 * 5 * 3
+
+
 def test_checking_a_command_line_imports_no_torch():
     # train.py imports only torch-free modules until a run starts, so a bad value is
     # reported without waiting for torch and TorchRL to load.
