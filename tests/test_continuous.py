@@ -142,3 +142,31 @@ def test_a_continuous_member_does_not_depend_on_its_neighbours(tmp_path, method)
     for a, b in zip(rows_alone, rows_among):
         for key in keys:  # the same episodes; float rounding apart (batched kernels round by batch size)
             assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-3, abs=1e-5), key
+
+
+def random_policy_return(episodes=50):
+    """Pendulum-v1's mean return under uniformly random torques (about -1230)."""
+    import gymnasium as gym
+
+    env, rng, returns = gym.make("Pendulum-v1"), np.random.default_rng(0), []
+    for episode in range(episodes):
+        env.reset(seed=episode)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(rng.uniform(-2, 2, size=1).astype(np.float32))
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm, overrides, margin", [
+    # The gated arm at eta = 10 with standardised advantages (about +300 over random here);
+    # at eta = 1 it learns Pendulum slowly (about +150 after 600 episodes, seed 0), which
+    # +experiment=continuous measures.
+    ("dpg", ["method=dpg", "eta=10", "method.normalize_advantage=true", "episodes=600"], 150),
+    ("ppo", ["method=ppo", "env_steps=40960"], 250),  # 20 rollouts, 6,400 gradient steps
+])
+def test_a_short_pendulum_run_learns(tmp_path, arm, overrides, margin):
+    result = train_in_process(tmp_path / arm, "env=pendulum", *overrides)
+    assert result["final_mean50_return"] > random_policy_return() + margin
