@@ -14,19 +14,20 @@ from training import ROOT, metrics, summary, train_command, train_in_process
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="none", episodes=60, **options):
-    family = "dqn" if "dqn" in method else "pg"
-    gate = "none" if method.startswith(("reinforce", "dqn")) else "sigmoid"
+def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="none", episodes=60, columns=None, **options):
+    """A finished run's directory; ``columns`` adds metrics columns with constant values, ``options`` method settings."""
+    family = "dqn" if "dqn" in method else "ppo" if method == "ppo" else "pg"
+    gate = "none" if method.startswith(("reinforce", "dqn", "ppo")) else "sigmoid"
     run_dir = root / env / method / f"eta={eta}" / f"norm={normalize}" / f"seed={seed}"
     run_dir.mkdir(parents=True)
-    column = "mean50_return" if env == "lunarlander" else "mean50_length"
+    column = "mean50_length" if env in ("cartpole", "acrobot", "mountaincar") else "mean50_return"
     rng = np.random.default_rng(seed)
-    header = [*BASE_COLUMNS, "wall_seconds"]
+    header = [*BASE_COLUMNS, *(columns or {}), "wall_seconds"]
     lines = [",".join(header)]
     for episode in range(1, episodes + 1):
         value = final * episode / episodes
-        row = {k: "0.5" for k in header}
-        row.update(episode=str(episode), mean50_return=str(value), mean50_length=str(value),
+        row = {k: str((columns or {}).get(k, 0.5)) for k in header}
+        row.update(episode=str(episode), env_steps=str(200 * episode), mean50_return=str(value), mean50_length=str(value),
                    gate_mean=str(0.5 + 0.1 * rng.standard_normal()), entropy="0.6")
         lines.append(",".join(row[k] for k in header))
     (run_dir / "metrics.csv").write_text("\n".join(lines) + "\n")
@@ -226,3 +227,21 @@ def test_the_same_run_found_twice_counts_once(synthetic, tmp_path):
     runs, warnings = find_runs([synthetic, copy])
     assert sum(r.env == "cartpole" and r.gated for r in runs) == 5
     assert any("same setting and seed" in w for w in warnings)
+
+
+def test_the_continuous_study_gets_three_arms_curves_and_surprisal_figures(tmp_path):
+    root = tmp_path / "continuous"
+    for seed in range(3):
+        for method, final in (("dpg", -900), ("reinforce", -400), ("ppo", -200)):
+            columns = {} if method == "ppo" else {"surprisal_negative_fraction": 0.1, "surprisal_clipped_fraction": 0.01}
+            fake_run(root, "pendulum", method, seed, final + 10 * seed, normalize=True, columns=columns)
+    result = report([root], tmp_path / "out")
+    table = (tmp_path / "out" / "continuous.md").read_text()
+    row = next(line for line in table.splitlines() if line.startswith("| pendulum |"))
+    cells = [cell.strip() for cell in row.strip("|").split("|")]
+    assert cells[1].startswith("-890.0 ±") and cells[3].startswith("-190.0 ±")
+    assert cells[4:7] == ["REINFORCE", "PPO", "PPO"]
+    assert not any(row["task"].startswith("Pendulum") for row in result["rows"])  # not a Table 3 row
+    for name in ("continuous_curves.png", "continuous_surprisal.png"):
+        data = (tmp_path / "out" / name).read_bytes()
+        assert data.startswith(PNG) and len(data) > 5000, name

@@ -1,0 +1,86 @@
+"""Tables and figures from finished runs: ``python -m torchrl_delight.study.report <sweep dir> [...] --out results``.
+
+Writes, under ``--out``:
+
+- ``table.md``: the study's Table 3 layout, gated vs vanilla final mean50 as mean +- 95%
+  bootstrap CI over seeds, with the study's own numbers and a winner only where the
+  intervals separate (rows at the study's setting: eta = 1, raw advantages);
+- ``eta_sweep.md`` and ``eta_sweep.png`` where runs at several etas exist: DPG's final
+  mean50 against eta with its late gate mean, spread (``gate_std``), gate-surprisal
+  correlation and policy entropy, beside the ungated reference;
+- ``eta_controls.md`` where the valley's control arms ran (DPG with shuffled surprisals,
+  vanilla with the matched entropy bonus): each beside DPG at the same eta, and
+  ``gate_spread.png``: the late gate diagnostics and entropy of every arm against eta;
+- ``relative_temperature.md`` and ``relative_temperature.png`` where runs with the
+  scale-free temperature ran: each relative eta against vanilla on every task setting,
+  and how often it wins and loses;
+- ``continuous.md``, ``continuous_curves.png`` and ``continuous_surprisal.png`` where PPO
+  runs exist (the continuous study): DPG, REINFORCE and PPO on each task, a winner only
+  where one interval lies above both others', learning curves against env steps, and the
+  shares of negative and of clipped surprisals;
+- ``curves_<task>.png``: mean50 over episodes, gated vs vanilla, mean with a CI band;
+- ``gate_diagnostics.png`` (and ``gate_diagnostics_eta.png``, per task and advantage
+  setting): gate mean and policy entropy over training, as 50-episode trailing means.
+"""
+
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from torchrl_delight.study.report.continuous import continuous_arms, continuous_markdown, plot_continuous
+from torchrl_delight.study.report.figures import plot_curves, plot_diagnostics, plot_eta_sweep, plot_relative, plot_spread
+from torchrl_delight.study.report.runs import STUDY_VARIANT, Run, find_runs, metric_of, variant_of
+from torchrl_delight.study.report.stats import bootstrap_ci, curve_band, rolling_mean, winner
+from torchrl_delight.study.report.tables import controls_markdown, eta_grid, eta_markdown, relative_markdown, study_rows, table_markdown
+
+def report(roots: list[Path], out: Path) -> dict:
+    runs, warnings = find_runs(roots)
+    for warning in warnings:
+        print(warning, file=sys.stderr)
+    if not runs:
+        raise SystemExit(f"error: no finished runs under {', '.join(map(str, roots))} (looked for metrics.csv with a complete summary.json)")
+    out.mkdir(parents=True, exist_ok=True)
+    # The study's own tables and figures read its method only; the control and
+    # relative-temperature arms have tables of their own.
+    study_runs = [run for run in runs if run.variant == STUDY_VARIANT]
+    rows = study_rows(study_runs)
+    (out / "table.md").write_text(table_markdown(rows))
+    written = [out / "table.md"]
+    grid = eta_grid(runs)
+    for name, text in (("eta_sweep.md", eta_markdown(grid) if any(len(v["etas"]) > 1 for v in grid.values()) else None),
+                       ("eta_controls.md", controls_markdown(grid)),
+                       ("relative_temperature.md", relative_markdown(grid)),
+                       ("continuous.md", continuous_markdown(continuous_arms(runs)))):
+        if text is not None:
+            (out / name).write_text(text)
+            written.append(out / name)
+    written += plot_curves(study_runs, out)
+    written += plot_continuous(continuous_arms(runs), out)
+    for path in (plot_eta_sweep(grid, out), plot_spread(grid, out), plot_relative(grid, out),
+                 plot_diagnostics(study_runs, out, by_eta=False), plot_diagnostics(study_runs, out, by_eta=True)):
+        if path is not None:
+            written.append(path)
+    for path in written:
+        print(f"wrote {path}")
+    return {"runs": runs, "warnings": warnings, "rows": rows, "grid": grid, "written": written}
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m torchrl_delight.study.report", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("sweeps", nargs="+", type=Path, help="sweep or run directories to read")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="where to write (default: results)")
+    args = parser.parse_args(argv)
+    missing = [str(p) for p in args.sweeps if not p.is_dir()]
+    if missing:
+        raise SystemExit(f"error: not a directory: {', '.join(missing)}")
+    report(args.sweeps, args.out)
+
+
+__all__ = [
+    "Run", "bootstrap_ci", "curve_band", "eta_grid", "find_runs", "main", "metric_of", "report", "rolling_mean",
+    "study_rows", "variant_of", "winner",
+]

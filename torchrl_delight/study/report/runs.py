@@ -1,0 +1,138 @@
+"""Finished runs as the report reads them: one :class:`Run` per run directory."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from torchrl_delight.study.runlog import METRICS_FILE, read_metrics, read_summary
+
+# Task -> (metrics column, label, higher is better). The study reports lengths where
+# rewards are a constant per step, and rewards for LunarLander.
+METRICS = {
+    "cartpole": ("mean50_length", "Mean50 ep. length", True),
+    "lunarlander": ("mean50_return", "Mean50 reward", True),
+    "acrobot": ("mean50_length", "Mean50 ep. length", False),
+    "mountaincar": ("mean50_length", "Mean50 ep. length", False),
+}
+
+
+DEFAULT_METRIC = ("mean50_return", "Mean50 return", True)
+
+
+# Diagnostics are read over the same last 50 episodes as mean50, and smoothed over as
+# many in the figures (one update per episode makes them noisy episode to episode).
+LATE_EPISODES = 50
+
+
+# A run of the study's own method; others are named by what they change (variant_of).
+STUDY_VARIANT = "study"
+
+
+@dataclass
+class Run:
+    path: Path
+    env: str
+    family: str
+    gated: bool
+    method: str
+    shaping: str
+    normalize: bool
+    eta: float
+    seed: int
+    final: dict
+    rows: list[dict]
+    variant: str = STUDY_VARIANT  # what the run changes from the study's method: see variant_of
+
+    @property
+    def tuned(self) -> bool:
+        """Whether eta changes what the run computes (a gate, or the eta-matched entropy bonus)."""
+        return self.gated or self.variant != STUDY_VARIANT
+
+    @property
+    def setting(self) -> tuple:
+        """Runs that differ only in seed (and, for vanilla runs, in the unused eta)."""
+        return (self.env, self.family, self.shaping, self.normalize)
+
+    def curve(self, column: str) -> np.ndarray:
+        return np.array([_float(r.get(column)) for r in self.rows])
+
+    def late_mean(self, column: str, last: int = LATE_EPISODES) -> float:
+        """``column`` averaged over the run's last ``last`` episodes (NaN if never logged)."""
+        tail = self.curve(column)[-last:]
+        return float(np.nanmean(tail)) if np.isfinite(tail).any() else math.nan
+
+
+def variant_of(method: dict) -> str:
+    """The study's method ("study"), or what a run changes from it, joined by "+":
+    "relative" (the scale-free temperature), "shuffled" (surprisals permuted within the
+    batch), "entropy_matched" (vanilla plus the gate's implied entropy bonus)."""
+    changes = [
+        name for name, option, default in (
+            ("relative", "temperature", "absolute"),
+            ("shuffled", "surprisal_pairing", "own"),
+            ("entropy_matched", "entropy_bonus", "none"),
+        )
+        if method.get(option, default) != default
+    ]
+    return "+".join(changes) or STUDY_VARIANT
+
+
+def _float(value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
+    """Complete runs under ``roots``, and a warning for each incomplete or unreadable one."""
+    runs, warnings = [], []
+    for root in roots:
+        for metrics_path in sorted(Path(root).rglob(METRICS_FILE)):
+            run_dir = metrics_path.parent
+            summary = read_summary(run_dir)
+            if summary is None:
+                warnings.append(f"warning: skipping {run_dir}: incomplete (no complete summary.json)")
+                continue
+            try:
+                cfg = summary["config"]
+                runs.append(
+                    Run(
+                        path=run_dir,
+                        env=cfg["env"]["name"],
+                        family=cfg["method"]["family"],
+                        gated=cfg["method"]["gate"] != "none",
+                        method=cfg["method"]["name"],
+                        shaping=cfg["env"].get("reward_shaping", "none"),
+                        normalize=bool(cfg["method"].get("normalize_advantage", False)),
+                        eta=float(summary["eta"]),
+                        seed=int(summary["seed"]),
+                        final={"mean50_return": summary["final_mean50_return"],
+                               "mean50_length": summary["final_mean50_length"]},
+                        rows=read_metrics(metrics_path),
+                        variant=variant_of(cfg["method"]),
+                    )
+                )
+            except (KeyError, TypeError, ValueError, OSError) as error:
+                warnings.append(f"warning: skipping {run_dir}: unreadable ({type(error).__name__}: {error})")
+    return _without_duplicates(runs, warnings), warnings
+
+
+def _without_duplicates(runs: list[Run], warnings: list[str]) -> list[Run]:
+    """One run per (setting, gate, eta, seed): the same seed twice would shrink the CIs falsely."""
+    seen: dict[tuple, Run] = {}
+    for run in runs:
+        key = (*run.setting, run.variant, run.gated, run.eta if run.tuned else None, run.seed)
+        if key in seen:
+            warnings.append(f"warning: skipping {run.path}: same setting and seed as {seen[key].path}")
+        else:
+            seen[key] = run
+    return list(seen.values())
+
+
+def metric_of(env: str):
+    return METRICS.get(env, DEFAULT_METRIC)

@@ -1,0 +1,72 @@
+"""The report's statistics: bootstrap intervals over seeds, and who wins where they separate."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from torchrl_delight.study.report.runs import Run
+
+BOOTSTRAP_SAMPLES = 10_000
+
+
+def bootstrap_ci(values, samples: int = BOOTSTRAP_SAMPLES, level: float = 0.95, seed: int = 0):
+    """Mean and percentile-bootstrap CI of the mean; a single value is its own interval."""
+    values = np.asarray(values, dtype=float)
+    mean = float(values.mean())
+    if len(values) < 2:
+        return mean, mean, mean
+    rng = np.random.default_rng(seed)
+    means = values[rng.integers(0, len(values), size=(samples, len(values)))].mean(axis=1)
+    low, high = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return mean, float(low), float(high)
+
+
+def curve_band(curves: list[np.ndarray], samples: int = 1000, seed: int = 0):
+    """Per-episode mean and bootstrap CI over runs (curves truncated to the shortest)."""
+    length = min(len(c) for c in curves)
+    stack = np.stack([c[:length] for c in curves])  # runs x episodes
+    mean = np.nanmean(stack, axis=0)
+    if len(curves) < 2:
+        return mean, mean, mean
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(curves), size=(samples, len(curves)))
+    means = np.nanmean(stack[picks], axis=1)  # samples x episodes
+    return mean, np.nanquantile(means, 0.025, axis=0), np.nanquantile(means, 0.975, axis=0)
+
+
+def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over up to ``window`` episodes, skipping NaNs (episodes without an update)."""
+    finite = np.isfinite(values)
+    sums = np.cumsum(np.where(finite, values, 0.0))
+    counts = np.cumsum(finite)
+    sums[window:] = sums[window:] - sums[:-window]
+    counts[window:] = counts[window:] - counts[:-window]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
+@dataclass
+class Cell:
+    mean: float
+    low: float
+    high: float
+    n: int
+
+    def text(self) -> str:
+        return f"{self.mean:.1f} ± {(self.high - self.low) / 2:.1f} [{self.low:.1f}, {self.high:.1f}] (n={self.n})"
+
+
+def summarize(runs: list[Run], column: str) -> Cell:
+    mean, low, high = bootstrap_ci([r.final[column] for r in runs])
+    return Cell(mean, low, high, len(runs))
+
+
+def winner(gated: Cell, vanilla: Cell, higher_is_better: bool, family: str) -> str:
+    gated_name = "DPG" if family == "pg" else "D-DQN"
+    if gated.low > vanilla.high:
+        return gated_name if higher_is_better else "Vanilla"
+    if vanilla.low > gated.high:
+        return "Vanilla" if higher_is_better else gated_name
+    return "no separation"
