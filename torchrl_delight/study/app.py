@@ -66,6 +66,9 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
         with open_dict(cfgs[i]):
             cfgs[i].resume = actions[i] == "resume"
     if todo:
+        from torchrl_delight.study.trainers.runtime import return_large_blocks_to_the_os
+
+        return_large_blocks_to_the_os()
         members = [cfgs[i] for i in todo]
         dirs = [run_dirs[i] for i in todo]
         boards = [make_tensorboard(cfg, run_dir) for cfg, run_dir in zip(members, dirs)]
