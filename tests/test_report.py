@@ -172,7 +172,7 @@ def test_no_runs_is_a_clear_error(tmp_path):
     result = subprocess.run([sys.executable, "-m", "torchrl_delight.study.report", str(tmp_path), "--out", str(tmp_path / "o")],
                             capture_output=True, text=True, cwd=ROOT)
     assert result.returncode != 0
-    assert result.stderr.strip() == f"error: no finished runs under {tmp_path} (looked for metrics.csv with a complete summary.json)"
+    assert result.stderr.strip() == f"error: no finished runs under {tmp_path} (looked for run directories with a complete summary.json)"
     assert not (tmp_path / "o").exists()
 
 
@@ -245,3 +245,12 @@ def test_the_continuous_study_gets_three_arms_curves_and_surprisal_figures(tmp_p
     for name in ("continuous_curves.png", "continuous_surprisal.png"):
         data = (tmp_path / "out" / name).read_bytes()
         assert data.startswith(PNG) and len(data) > 5000, name
+
+
+def test_runs_with_a_summary_alone_count_in_the_tables_and_stay_out_of_the_figures(synthetic, tmp_path, capsys):
+    for run_dir in sorted(synthetic.rglob("summary.json"))[:4]:  # a clean checkout holds summaries only
+        (run_dir.parent / "metrics.csv").unlink()
+    result = report([synthetic], tmp_path / "out")
+    assert len(result["runs"]) == 22 and sum(not run.rows for run in result["runs"]) == 4
+    assert "note: 4 of 22 runs have no metrics.csv" in capsys.readouterr().err
+    assert (tmp_path / "out" / "curves_cartpole.png").read_bytes().startswith(PNG)

@@ -40,8 +40,12 @@ def report(roots: list[Path], out: Path) -> dict:
     runs, warnings = find_runs(roots)
     for warning in warnings:
         print(warning, file=sys.stderr)
+    unlogged = sum(not run.rows for run in runs)
+    if unlogged:
+        print(f"note: {unlogged} of {len(runs)} runs have no metrics.csv: the tables count them, the curves and "
+              "diagnostics leave them out (rerun their sweep to regenerate them)", file=sys.stderr)
     if not runs:
-        raise SystemExit(f"error: no finished runs under {', '.join(map(str, roots))} (looked for metrics.csv with a complete summary.json)")
+        raise SystemExit(f"error: no finished runs under {', '.join(map(str, roots))} (looked for run directories with a complete summary.json)")
     out.mkdir(parents=True, exist_ok=True)
     # The study's own tables and figures read its method only; the control and
     # relative-temperature arms have tables of their own.
@@ -57,10 +61,12 @@ def report(roots: list[Path], out: Path) -> dict:
         if text is not None:
             (out / name).write_text(text)
             written.append(out / name)
-    written += plot_curves(study_runs, out)
-    written += plot_continuous(continuous_arms(runs), out)
+    # Curves need each run's metrics.csv; the tables read its summary.json alone.
+    logged = [run for run in study_runs if run.rows]
+    written += plot_curves(logged, out)
+    written += plot_continuous(continuous_arms([run for run in runs if run.rows]), out)
     for path in (plot_eta_sweep(grid, out), plot_spread(grid, out), plot_relative(grid, out),
-                 plot_diagnostics(study_runs, out, by_eta=False), plot_diagnostics(study_runs, out, by_eta=True)):
+                 plot_diagnostics(logged, out, by_eta=False), plot_diagnostics(logged, out, by_eta=True)):
         if path is not None:
             written.append(path)
     for path in written:

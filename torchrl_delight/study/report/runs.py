@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrl_delight.study.runlog import METRICS_FILE, read_metrics, read_summary
+from torchrl_delight.study.runlog import METRICS_FILE, SUMMARY_FILE, read_metrics, read_summary
 
 # Task -> (metrics column, label, higher is better). The study reports lengths where
 # rewards are a constant per step, and rewards for LunarLander.
@@ -89,11 +89,18 @@ def _float(value) -> float:
 
 
 def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
-    """Complete runs under ``roots``, and a warning for each incomplete or unreadable one."""
+    """Complete runs under ``roots``, and a warning for each incomplete or unreadable one.
+
+    A run is complete when its ``summary.json`` is: the tables need nothing else (a
+    clean checkout holds only the committed summaries). Its ``metrics.csv``, where
+    present, gives the curves and the late-training diagnostics; a run without one
+    has no ``rows``, and the figures and diagnostics columns leave it out.
+    """
     runs, warnings = [], []
     for root in roots:
-        for metrics_path in sorted(Path(root).rglob(METRICS_FILE)):
-            run_dir = metrics_path.parent
+        run_dirs = {path.parent for name in (METRICS_FILE, SUMMARY_FILE) for path in Path(root).rglob(name)}
+        for run_dir in sorted(run_dirs):
+            metrics_path = run_dir / METRICS_FILE
             summary = read_summary(run_dir)
             if summary is None:
                 warnings.append(f"warning: skipping {run_dir}: incomplete (no complete summary.json)")
@@ -113,7 +120,7 @@ def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
                         seed=int(summary["seed"]),
                         final={"mean50_return": summary["final_mean50_return"],
                                "mean50_length": summary["final_mean50_length"]},
-                        rows=read_metrics(metrics_path),
+                        rows=read_metrics(metrics_path) if metrics_path.exists() else [],
                         variant=variant_of(cfg["method"]),
                     )
                 )

@@ -117,8 +117,9 @@ def task_label(env: str, shaping: str) -> str:
 
 
 def late_mean_over(runs: list[Run], column: str) -> float:
-    """``column`` over each run's last episodes, averaged over the runs (seeds)."""
-    return float(np.nanmean([r.late_mean(column) for r in runs]))
+    """``column`` over each run's last episodes, averaged over the runs (seeds) that logged it."""
+    values = [value for value in (r.late_mean(column) for r in runs) if math.isfinite(value)]
+    return float(np.mean(values)) if values else math.nan
 
 
 def late_text(runs: list[Run], column: str) -> str:
