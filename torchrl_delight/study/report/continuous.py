@@ -86,7 +86,7 @@ def _on_step_grid(runs: list[Run], column: str, smooth: int | None = None):
 
 
 def _plot_by_task(arms: dict, out: Path, name: str, columns: tuple[str, ...], arm_names: tuple[str, ...], smooth=None) -> Path | None:
-    from torchrl_delight.study.report.figures import pyplot
+    from torchrl_delight.study.report.figures import pyplot, save
 
     if not arms:
         return None
@@ -110,11 +110,7 @@ def _plot_by_task(arms: dict, out: Path, name: str, columns: tuple[str, ...], ar
             ax.set_title(f"{task}: {column}", fontsize=10)
             ax.set_xlabel("env steps")
             ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / name
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / name)
 
 
 def plot_continuous(arms: dict, out: Path) -> list[Path]:

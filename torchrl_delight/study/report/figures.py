@@ -12,6 +12,14 @@ from torchrl_delight.study.report.runs import LATE_EPISODES, STUDY_VARIANT, Run,
 from torchrl_delight.study.report.stats import bootstrap_ci, curve_band, rolling_mean
 from torchrl_delight.study.report.tables import CONTROLS, RELATIVE, grid_order, row_label, sort_key, task_label
 
+def save(fig, path: Path) -> Path:
+    """Lay out, write (PNG, 110 dpi) and close ``fig``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+    return path
+
+
 def pyplot():
     import matplotlib
 
@@ -47,11 +55,7 @@ def plot_curves(runs: list[Run], out: Path) -> list[Path]:
             ax.set_xlabel("episode")
             ax.set_ylabel(label)
             ax.legend()
-        fig.tight_layout()
-        path = out / f"curves_{env}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.append(save(fig, out / f"curves_{env}.png"))
     return written
 
 
@@ -108,11 +112,7 @@ def _plot_against_eta(grid: dict, out: Path, variants: tuple[str, ...], name: st
         ax.set_ylabel(f"final {label} ({'higher' if higher else 'lower'} is better)")
         ax.set_title(task_label(env, shaping))
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / name
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / name)
 
 
 def plot_eta_sweep(grid: dict, out: Path) -> Path | None:
@@ -153,11 +153,7 @@ def plot_spread(grid: dict, out: Path) -> Path | None:
             ax.set_title(f"{task_label(env, shaping)}: {column}, last {LATE_EPISODES} episodes", fontsize=10)
             ax.set_xlabel("eta")
         axes[0][col].legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "gate_spread.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / "gate_spread.png")
 
 
 def plot_diagnostics(runs: list[Run], out: Path, by_eta: bool) -> Path | None:
@@ -203,8 +199,4 @@ def plot_diagnostics(runs: list[Run], out: Path, by_eta: bool) -> Path | None:
             ax.set_xlabel("episode")
             if by_eta and row == 0:
                 ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / ("gate_diagnostics_eta.png" if by_eta else "gate_diagnostics.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / ("gate_diagnostics_eta.png" if by_eta else "gate_diagnostics.png"))
