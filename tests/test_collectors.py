@@ -324,6 +324,26 @@ def test_dqn_learner_logs_the_loss_of_every_update_and_diagnostics_of_one_in_k()
     assert learner.episode_means(0) == {"updates": 0} and learner.episode_means(1)["updates"] == 5
 
 
+def test_vectorised_acrobot_slots_step_exactly_like_gymnasium_acrobot():
+    from torchrl_delight.study.envs.slots import AcrobotSlots, GymSlots
+
+    def trajectories(slots, n=4, episodes=3):
+        rng, seen = np.random.default_rng(0), []
+        for episode in range(episodes):
+            seen.append(np.array([slots.reset(s, seed=100 + s if episode == 0 else None) for s in range(n)]))
+            live = np.arange(n)
+            while len(live):
+                observation, reward, terminated, truncated = slots.step(live, rng.integers(0, 3, len(live)))
+                seen += [live.copy(), observation, reward, terminated, truncated]
+                live = live[~(terminated | truncated)]
+        return seen
+
+    vectorised, gymnasium = trajectories(AcrobotSlots(4)), trajectories(GymSlots("Acrobot-v1", 4))
+    assert len(vectorised) == len(gymnasium) > 1000
+    for a, b in zip(vectorised, gymnasium):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_vectorised_cartpole_slots_step_exactly_like_gymnasium_cartpole():
     from torchrl_delight.study.envs.slots import CartPoleSlots, GymSlots
 

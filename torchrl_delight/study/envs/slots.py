@@ -123,13 +123,118 @@ class CartPoleSlots:
         pass
 
 
+class AcrobotSlots:
+    """Acrobot-v1 slots whose dynamics are computed for the stepped slots at once, as NumPy arrays.
+
+    The physics are Acrobot-v1's (Sutton 1996, the "book" equations, RK4 over one 0.2 s
+    step, no torque noise), written as Gymnasium's ``AcrobotEnv`` writes them: the same
+    float64 operations in the same order, so a slot's episodes are bitwise a Gymnasium
+    Acrobot-v1's (``tests/test_collectors.py`` checks trajectories). Start states are
+    drawn as Acrobot-v1 draws them (``uniform(-0.1, 0.1)`` for the four state variables,
+    as float32, from ``np_random`` seeded by the reset's seed). One Gymnasium Acrobot
+    step costs about 36 us here, nearly all of it four Python calls of the equations.
+    """
+
+    DT, MAX_VEL_1, MAX_VEL_2 = 0.2, 4 * math.pi, 9 * math.pi
+    LINK_LENGTH_1, LINK_MASS_1, LINK_MASS_2, LINK_COM_POS_1, LINK_COM_POS_2, LINK_MOI = 1.0, 1.0, 1.0, 0.5, 0.5, 1.0
+    _TORQUES = np.array([-1.0, 0.0, 1.0])
+
+    def __init__(self, n_slots: int):
+        self.max_episode_steps = gym.spec("Acrobot-v1").max_episode_steps
+        self.observation_size = 6
+        self.state = np.zeros((n_slots, 4))  # theta1, theta2, dtheta1, dtheta2
+        self.steps = np.zeros(n_slots, dtype=np.int64)
+        self._rngs = [None] * n_slots
+
+    def reset(self, slot: int, seed: int | None = None) -> np.ndarray:
+        if seed is not None or self._rngs[slot] is None:
+            self._rngs[slot], _ = seeding.np_random(seed)
+        self.state[slot] = self._rngs[slot].uniform(low=-0.1, high=0.1, size=(4,)).astype(np.float32)
+        self.steps[slot] = 0
+        # Gymnasium's start state is float32, so its first observation's cos and sin are float32's.
+        return self._observation(self.state[slot : slot + 1].astype(np.float32))[0]
+
+    def step(self, slots: np.ndarray, actions: np.ndarray):
+        y0 = np.concatenate([self.state[slots], self._TORQUES[actions][:, None]], axis=1)
+        dt = self.DT - 0  # Gymnasium integrates over t = [0, dt]
+        dt2 = dt / 2.0
+        k1 = self._derivatives(y0)
+        k2 = self._derivatives(y0 + dt2 * k1)
+        k3 = self._derivatives(y0 + dt2 * k2)
+        k4 = self._derivatives(y0 + dt * k3)
+        state = (y0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))[:, :4]
+        for angle in (0, 1):
+            state[:, angle] = _wrap(state[:, angle], -math.pi, math.pi)
+        state[:, 2] = np.minimum(np.maximum(state[:, 2], -self.MAX_VEL_1), self.MAX_VEL_1)
+        state[:, 3] = np.minimum(np.maximum(state[:, 3], -self.MAX_VEL_2), self.MAX_VEL_2)
+        self.state[slots] = state
+        self.steps[slots] += 1
+        terminated = -np.cos(state[:, 0]) - np.cos(state[:, 1] + state[:, 0]) > 1.0
+        truncated = self.steps[slots] >= self.max_episode_steps
+        return self._observation(state), np.where(terminated, 0.0, -1.0), terminated, truncated
+
+    def _derivatives(self, y: np.ndarray) -> np.ndarray:
+        m1, m2, l1 = self.LINK_MASS_1, self.LINK_MASS_2, self.LINK_LENGTH_1
+        lc1, lc2, I1, I2, g = self.LINK_COM_POS_1, self.LINK_COM_POS_2, self.LINK_MOI, self.LINK_MOI, 9.8
+        theta1, theta2, dtheta1, dtheta2, a = y.T
+        pi = math.pi
+        cos2, sin2 = np.cos(theta2), np.sin(theta2)  # Gymnasium computes each again where used: the same values
+        d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * cos2) + I1 + I2
+        d2 = m2 * (lc2**2 + l1 * lc2 * cos2) + I2
+        phi2 = m2 * lc2 * g * np.cos(theta1 + theta2 - pi / 2.0)
+        phi1 = (
+            -m2 * l1 * lc2 * _squared(dtheta2) * sin2
+            - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin2
+            + (m1 * lc1 + m2 * l1) * g * np.cos(theta1 - pi / 2)
+            + phi2
+        )
+        ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * _squared(dtheta1) * sin2 - phi2) / (
+            m2 * lc2**2 + I2 - _squared(d2) / d1
+        )
+        ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
+        return np.stack([dtheta1, dtheta2, ddtheta1, ddtheta2, np.zeros_like(a)], axis=1)
+
+    @staticmethod
+    def _observation(state: np.ndarray) -> np.ndarray:
+        theta1, theta2 = state[:, 0], state[:, 1]
+        return np.stack([np.cos(theta1), np.sin(theta1), np.cos(theta2), np.sin(theta2), state[:, 2], state[:, 3]], 1).astype(np.float32)
+
+    rng_state = CartPoleSlots.rng_state
+    set_rng_state = CartPoleSlots.set_rng_state
+    close = CartPoleSlots.close
+
+
+def _squared(x: np.ndarray) -> np.ndarray:
+    """``x ** 2`` as a NumPy float64 scalar computes it (the C library's ``pow``), element by element.
+
+    ``pow(x, 2)`` is not always ``x * x``: here they differ in the last bit for about 1 in
+    1,200 values, and Gymnasium's equations square scalars, so ``x * x`` would drift from them.
+    """
+    return np.array([math.pow(value, 2) for value in x.tolist()])
+
+
+def _wrap(x: np.ndarray, low: float, high: float) -> np.ndarray:
+    """Gymnasium's ``wrap``: shift by the range's width until within ``[low, high]``."""
+    width = high - low
+    while (x > high).any():
+        x = np.where(x > high, x - width, x)
+    while (x < low).any():
+        x = np.where(x < low, x + width, x)
+    return x
+
+
 # benchmarks/cartpole_slots.py, here: CartPoleSlots about 15-16 us a step for 1 to 16
 # slots, one Gymnasium CartPole per slot 7.6 us a slot (14.3 for 2): arrays pay from 3.
 VECTOR_CARTPOLE_FROM = 3
+# Measured (AcrobotSlots against one Gymnasium Acrobot-v1 per slot, us a step): 2 slots
+# 299 against 95, 10 slots 249 against 463, 20 slots 345 against 1041.
+VECTOR_ACROBOT_FROM = 8
 
 
 def make_slots(env_id: str, n_slots: int):
     """``n_slots`` environments of ``env_id``, stepped the cheapest way available."""
     if env_id == "CartPole-v1" and n_slots >= VECTOR_CARTPOLE_FROM:
         return CartPoleSlots(n_slots)
+    if env_id == "Acrobot-v1" and n_slots >= VECTOR_ACROBOT_FROM:
+        return AcrobotSlots(n_slots)
     return GymSlots(env_id, n_slots)
