@@ -1,11 +1,12 @@
-"""Microseconds per step of K CartPole-v1 environments, three ways.
+"""Microseconds per step of K CartPole-v1 environments, three ways, and of K Acrobot-v1 ones, two ways.
 
     python benchmarks/cartpole_slots.py
 
 - ``CartPoleSlots``: train.py's NumPy dynamics for all K at once (``envs/slots.py``);
 - ``GymSlots``: one Gymnasium CartPole-v1 per environment, stepped one after another;
 - Gymnasium's ``CartPoleVectorEnv``: one call for all K (it also checks the actions
-  and resets finished environments inside the step).
+  and resets finished environments inside the step);
+- for Acrobot-v1, ``AcrobotSlots`` (the NumPy dynamics) against ``GymSlots``.
 
 Each step is timed over 2,000 steps from a fresh start, the median of 5 repeats; every
 environment is restarted every 50 steps (``reset`` included, as in a run whose
@@ -24,7 +25,7 @@ import numpy as np
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from torchrl_delight.study.envs.slots import CartPoleSlots, GymSlots  # noqa: E402
+from torchrl_delight.study.envs.slots import AcrobotSlots, CartPoleSlots, GymSlots  # noqa: E402
 
 STEPS, EPISODE, REPEATS = 2000, 50, 5
 
@@ -57,6 +58,13 @@ def main() -> None:
             per_step(lambda: gym_slots.step(slots, actions), gym_slots.reset, n),
             per_step(lambda: vector.step(actions), lambda slot, seed=None: None, n),
         ]
+        print(f"| {n} | " + " | ".join(f"{x:.1f}" for x in row) + " |")
+    print("\n| environments | AcrobotSlots (us/step) | GymSlots |\n|---|---|---|")
+    for n in (1, 2, 4, 8, 16):
+        slots, actions = np.arange(n), np.ones(n, dtype=np.int64)
+        ours, gym_slots = AcrobotSlots(n), GymSlots("Acrobot-v1", n)
+        row = [per_step(lambda: ours.step(slots, actions), ours.reset, n),
+               per_step(lambda: gym_slots.step(slots, actions), gym_slots.reset, n)]
         print(f"| {n} | " + " | ".join(f"{x:.1f}" for x in row) + " |")
 
 

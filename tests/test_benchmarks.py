@@ -51,5 +51,5 @@ def test_cartpole_slots_benchmark_times_each_way_for_each_size(monkeypatch, caps
     monkeypatch.setattr(cartpole_slots, "REPEATS", 1)
     cartpole_slots.main()
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and line[2].isdigit()]
-    assert [int(row.split("|")[1]) for row in rows] == [1, 2, 4, 8, 16]
+    assert [int(row.split("|")[1]) for row in rows] == [1, 2, 4, 8, 16] * 2  # CartPole, then Acrobot
     assert all(float(cell) > 0 for row in rows for cell in row.strip("| ").split("|")[1:])
