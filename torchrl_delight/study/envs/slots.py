@@ -226,8 +226,8 @@ def _wrap(x: np.ndarray, low: float, high: float) -> np.ndarray:
 # benchmarks/cartpole_slots.py, here: CartPoleSlots about 15-16 us a step for 1 to 16
 # slots, one Gymnasium CartPole per slot 7.6 us a slot (14.3 for 2): arrays pay from 3.
 VECTOR_CARTPOLE_FROM = 3
-# Measured (AcrobotSlots against one Gymnasium Acrobot-v1 per slot, us a step): 2 slots
-# 299 against 95, 10 slots 249 against 463, 20 slots 345 against 1041.
+# Where AcrobotSlots overtakes one Gymnasium Acrobot-v1 per slot (python
+# benchmarks/cartpole_slots.py times both): between 2 slots (3x slower) and 10 (2x faster).
 VECTOR_ACROBOT_FROM = 8
 
 
