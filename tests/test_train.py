@@ -208,6 +208,11 @@ def test_the_control_preset_checks_every_run_it_would_train():
     assert check_command_line(["-m", "+experiment=eta_controls"], CONFIG_DIR) == 10 * 2 * 2 * 8
 
 
+def test_the_relative_temperature_preset_checks_every_run_it_would_train():
+    # 4 tasks x (7 relative etas + vanilla) x 2 advantage settings x 10 seeds
+    assert check_command_line(["-m", "+experiment=relative_temperature"], CONFIG_DIR) == 4 * 8 * 2 * 10
+
+
 def test_the_continuous_preset_checks_every_run_it_would_train():
     assert check_command_line(["-m", "+experiment=continuous"], CONFIG_DIR) == 5 * 5 * 3
 

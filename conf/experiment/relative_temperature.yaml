@@ -11,4 +11,4 @@ hydra:
   sweeper:
     params:
       env: cartpole,lunarlander,acrobot,mountaincar
-      +arm: dpg_relative-eta0.1,dpg_relative-eta0.3,dpg_relative-eta1,dpg_relative-eta3,dpg_relative-eta10,reinforce
+      +arm: dpg_relative-eta0.01,dpg_relative-eta0.03,dpg_relative-eta0.1,dpg_relative-eta0.3,dpg_relative-eta1,dpg_relative-eta3,dpg_relative-eta10,reinforce
