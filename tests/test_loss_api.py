@@ -10,10 +10,11 @@ from torchrl.objectives import DQNLoss, ReinforceLoss
 from helpers import critic, discrete_actor, q_actor, transitions
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 
-REINFORCE_DIAGNOSTICS = [
+GATE_DIAGNOSTICS = [
     "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
 ]
-DQN_DIAGNOSTICS = [*REINFORCE_DIAGNOSTICS, "td_error_abs_mean"]
+REINFORCE_DIAGNOSTICS = [*GATE_DIAGNOSTICS, "surprisal_negative_fraction", "surprisal_clipped_fraction"]
+DQN_DIAGNOSTICS = [*GATE_DIAGNOSTICS, "td_error_abs_mean"]
 
 
 def reinforce_pair(**kwargs):

@@ -268,7 +268,7 @@ def test_diagnostics_off_returns_only_the_losses_and_the_same_values():
     without.diagnostics = False
     out_with, out_without = with_diagnostics(batch.clone()), without(batch.clone())
     assert list(out_without.keys()) == without.out_keys == ["loss_actor", "loss_value"]
-    assert len(with_diagnostics.out_keys) == 9 and set(with_diagnostics.out_keys) <= set(out_with.keys())
+    assert len(with_diagnostics.out_keys) == 11 and set(with_diagnostics.out_keys) <= set(out_with.keys())
     for key in without.out_keys:
         torch.testing.assert_close(out_with[key], out_without[key])
 
