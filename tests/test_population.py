@@ -276,3 +276,17 @@ def test_a_population_and_its_solo_runs_are_the_same_algorithm_at_the_start():
         length = stats[k][0].length
         assert torch.equal(batch[k, :length]["action"], solo_batch[0, :length]["action"])
     assert copy.deepcopy(loss).group_dims == 1
+
+
+def test_a_run_another_live_process_is_training_is_refused_and_left_alone(tmp_path):
+    from torchrl_delight.study.runlog import LOCK_FILE
+
+    held, stale = tmp_path / "held", tmp_path / "stale"
+    for run_dir, pid in ((held, os.getppid()), (stale, 2**22 + 12345)):  # a live process; a pid no process has
+        run_dir.mkdir()
+        (run_dir / LOCK_FILE).write_text(f"{pid}\n")
+    cfgs = [compose_config(["seed=0", "episodes=3"]), compose_config(["seed=1", "episodes=3"])]
+    with pytest.raises(ConfigError, match=f"{held} is being trained by process {os.getppid()}"):
+        run_population(cfgs, [held, stale])
+    assert sorted(p.name for p in held.iterdir()) == [LOCK_FILE]  # untouched
+    assert summary(stale)["episodes"] == 3 and not (stale / LOCK_FILE).exists()  # a dead process's lock is taken over

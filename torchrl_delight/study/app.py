@@ -8,7 +8,7 @@ from pathlib import Path
 from omegaconf import DictConfig, open_dict
 
 from torchrl_delight.study.config import ConfigError, check_run_dir, validate
-from torchrl_delight.study.runlog import read_summary
+from torchrl_delight.study.runlog import claim_run_dir, read_summary, release_run_dir
 
 # What a run returns to Hydra (an objective-based sweeper maximises it): the final
 # mean50 return, higher is better on every task (Acrobot's and MountainCar's returns
@@ -60,9 +60,28 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
         if action == "skip":
             print(f"already finished: {run_dirs[i]}", flush=True)
             summaries[i] = read_summary(run_dirs[i])
-    todo = [i for i, action in actions.items() if action != "skip"]
-    for i in todo:
+    todo = []
+    for i, action in actions.items():
+        if action == "skip":
+            continue
         Path(run_dirs[i]).mkdir(parents=True, exist_ok=True)  # a population member's, which Hydra does not make
+        held = claim_run_dir(run_dirs[i])
+        if held is None:
+            todo.append(i)
+        else:
+            refused.append(held)
+    try:
+        _train_todo(cfgs, run_dirs, actions, todo, summaries)
+    finally:
+        for i in todo:
+            release_run_dir(run_dirs[i])
+    if refused:
+        raise ConfigError("; ".join(refused))
+    return [summaries[i] for i in sorted(summaries)]
+
+
+def _train_todo(cfgs, run_dirs, actions, todo, summaries) -> None:
+    for i in todo:
         with open_dict(cfgs[i]):
             cfgs[i].resume = actions[i] == "resume"
     if todo:
@@ -75,9 +94,6 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
         for i, summary in zip(todo, _train(members, dirs, boards)):
             summaries[i] = summary
             _report(summary, run_dirs[i])
-    if refused:
-        raise ConfigError("; ".join(refused))
-    return [summaries[i] for i in sorted(summaries)]
 
 
 def _train(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards: list) -> list[dict]:

@@ -129,7 +129,10 @@ class GroupingSweeper(BasicSweeper):
         jobs = [job for job in (self._describe(overrides) for overrides in batch) if job is not None]
         groups = plan_groups(jobs, size, launcher_workers(self.config.hydra.launcher))
         # Absolute: a launcher may start the group's job in another working directory.
-        manifest = (Path(self.config.hydra.sweep.dir) / MANIFEST_DIR / f"batch-{self.batch_index}.json").resolve()
+        # Named by this process too: a second command over the same sweep directory must not
+        # overwrite the groups the first one's jobs are still to read.
+        name = f"batch-{self.batch_index}-{os.getpid()}"
+        manifest = (Path(self.config.hydra.sweep.dir) / MANIFEST_DIR / f"{name}.json").resolve()
         manifest.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(
             manifest,
@@ -140,7 +143,7 @@ class GroupingSweeper(BasicSweeper):
                 *group[0]["overrides"],
                 f"population.group={i}",
                 f"population.manifest='{manifest}'",  # quoted: a path may hold , = ( [
-                f"hydra.sweep.subdir={MANIFEST_DIR}/batch-{self.batch_index}/group-{i}",
+                f"hydra.sweep.subdir={MANIFEST_DIR}/{name}/group-{i}",
             ]
             for i, group in enumerate(groups)
         ]

@@ -190,3 +190,51 @@ class Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+
+
+LOCK_FILE = ".training.lock"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def claim_run_dir(run_dir: Path) -> str | None:
+    """Mark ``run_dir`` as being trained by this process; the reason if another live process holds it.
+
+    Two commands over one sweep directory (a rerun started while the first still runs)
+    would otherwise train the same unfinished runs at once and interleave their files.
+    A lock left by a process that has died is taken over.
+    """
+    path = Path(run_dir) / LOCK_FILE
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                holder = int(path.read_text().strip() or 0)
+            except (OSError, ValueError):
+                holder = 0
+            if holder and holder != os.getpid() and _alive(holder):
+                return f"{run_dir} is being trained by process {holder} (another command over the same runs); rerun when it has finished"
+            path.unlink(missing_ok=True)  # a dead process's lock, or our own
+            continue
+        with os.fdopen(fd, "w") as handle:
+            handle.write(f"{os.getpid()}\n")
+        return None
+    return f"{run_dir} could not be locked ({path})"
+
+
+def release_run_dir(run_dir: Path) -> None:
+    path = Path(run_dir) / LOCK_FILE
+    try:
+        if int(path.read_text().strip() or 0) == os.getpid():
+            path.unlink()
+    except (OSError, ValueError):
+        pass
