@@ -28,6 +28,8 @@ def row_label(env: str, family: str, shaping: str) -> str:
     label = names.get(env, env)
     if env == "mountaincar":
         label += f" ({'PG' if family == 'pg' else 'DQN'}, {shaping})"
+    elif family != "pg":
+        label += f" ({family.upper()})"
     return label
 
 
