@@ -324,44 +324,37 @@ def test_dqn_learner_logs_the_loss_of_every_update_and_diagnostics_of_one_in_k()
     assert learner.episode_means(0) == {"updates": 0} and learner.episode_means(1)["updates"] == 5
 
 
+def slot_trajectories(slots, n: int, n_actions: int, episodes: int) -> list:
+    """Every reset and step of ``n`` slots under random actions: what two ways of stepping must agree on."""
+    rng, seen = np.random.default_rng(0), []
+    for episode in range(episodes):
+        seen.append(np.array([slots.reset(s, seed=100 + s if episode == 0 else None) for s in range(n)]))
+        live = np.arange(n)
+        while len(live):
+            observation, reward, terminated, truncated = slots.step(live, rng.integers(0, n_actions, len(live)))
+            seen += [live.copy(), observation, reward, terminated, truncated]
+            live = live[~(terminated | truncated)]
+    return seen
+
+
+def assert_same_trajectories(vectorised: list, gymnasium: list, at_least: int) -> None:
+    assert len(vectorised) == len(gymnasium) > at_least
+    for a, b in zip(vectorised, gymnasium):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_vectorised_acrobot_slots_step_exactly_like_gymnasium_acrobot():
     from torchrl_delight.study.envs.slots import AcrobotSlots, GymSlots
 
-    def trajectories(slots, n=4, episodes=3):
-        rng, seen = np.random.default_rng(0), []
-        for episode in range(episodes):
-            seen.append(np.array([slots.reset(s, seed=100 + s if episode == 0 else None) for s in range(n)]))
-            live = np.arange(n)
-            while len(live):
-                observation, reward, terminated, truncated = slots.step(live, rng.integers(0, 3, len(live)))
-                seen += [live.copy(), observation, reward, terminated, truncated]
-                live = live[~(terminated | truncated)]
-        return seen
-
-    vectorised, gymnasium = trajectories(AcrobotSlots(4)), trajectories(GymSlots("Acrobot-v1", 4))
-    assert len(vectorised) == len(gymnasium) > 1000
-    for a, b in zip(vectorised, gymnasium):
-        np.testing.assert_array_equal(a, b)
+    assert_same_trajectories(slot_trajectories(AcrobotSlots(4), 4, 3, episodes=3),
+                             slot_trajectories(GymSlots("Acrobot-v1", 4), 4, 3, episodes=3), at_least=1000)
 
 
 def test_vectorised_cartpole_slots_step_exactly_like_gymnasium_cartpole():
     from torchrl_delight.study.envs.slots import CartPoleSlots, GymSlots
 
-    def trajectories(slots, episodes=4):
-        rng, seen = np.random.default_rng(0), []
-        for episode in range(episodes):
-            seen.append(np.array([slots.reset(s, seed=100 + s if episode == 0 else None) for s in range(3)]))
-            live = np.arange(3)
-            while len(live):
-                observation, reward, terminated, truncated = slots.step(live, rng.integers(0, 2, len(live)))
-                seen += [live.copy(), observation, reward, terminated, truncated]
-                live = live[~(terminated | truncated)]
-        return seen
-
-    vectorised, gymnasium = trajectories(CartPoleSlots(3)), trajectories(GymSlots("CartPole-v1", 3))
-    assert len(vectorised) == len(gymnasium) > 100
-    for a, b in zip(vectorised, gymnasium):
-        np.testing.assert_array_equal(a, b)
+    assert_same_trajectories(slot_trajectories(CartPoleSlots(3), 3, 2, episodes=4),
+                             slot_trajectories(GymSlots("CartPole-v1", 3), 3, 2, episodes=4), at_least=100)
     # A slot's stream survives a checkpoint: restored, it restarts the same next episode.
     slots = CartPoleSlots(2)
     slots.reset(1, seed=7)
