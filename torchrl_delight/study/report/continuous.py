@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_delight.study.report.runs import STUDY_VARIANT, Run
-from torchrl_delight.study.report.stats import Cell, curve_band, rolling_mean, summarize
+from torchrl_delight.study.report.stats import Cell, curve_band, rolling_mean, summarize, winner
 
 # Arm -> (label, colour), in the table's order. A run is an arm by its family and gate.
 ARMS = {"dpg": ("DPG", "tab:blue"), "reinforce": ("REINFORCE", "tab:orange"), "ppo": ("PPO", "tab:green")}
@@ -44,13 +44,10 @@ def best_arm(cells: dict[str, Cell]) -> str:
 
 
 def _pairwise(a: Cell | None, b: Cell | None, names: tuple[str, str]) -> str:
+    """Which of two arms wins where their intervals separate (higher return is better): the report's verdict."""
     if a is None or b is None:
         return "n/a"
-    if a.low > b.high:
-        return names[0]
-    if b.low > a.high:
-        return names[1]
-    return "no separation"
+    return {"DPG": names[0], "Vanilla": names[1]}.get(winner(a, b, True, "pg"), "no separation")
 
 
 def continuous_markdown(arms: dict) -> str | None:
