@@ -13,7 +13,7 @@ from torchrl_delight.study.collectors import FastEpisodeCollector, TanhNormalAct
 from torchrl_delight.study.collectors.episodes import MemberDraws
 from torchrl_delight.study.config import surprisal_clip
 from torchrl_delight.study.envs import describe
-from torchrl_delight.study.modules import acting_policy, make_critic, make_gaussian_actor
+from torchrl_delight.study.modules import LOC_BOUND, acting_policy, logits_module, make_critic, make_gaussian_actor
 from training import compose_config, metrics, train_in_process
 
 PENDULUM = describe("Pendulum-v1")
@@ -80,8 +80,8 @@ def test_normal_draws_in_blocks_are_each_members_own_stream():
     np.testing.assert_array_equal(mine, np.random.default_rng(5).standard_normal(9).astype(np.float32))
 
 
-def collect(seeds, episodes=1):
-    actor = gaussian_actor(seeds)
+def collect(seeds, episodes=1, actor=None):
+    actor = actor or gaussian_actor(seeds)
     collector = FastEpisodeCollector(
         "Pendulum-v1", acting_policy(actor), list(seeds), actions=TanhNormalActions(PENDULUM["action_low"], PENDULUM["action_high"])
     )
@@ -95,6 +95,18 @@ def test_collected_actions_are_within_the_bounds_and_scored_by_the_actor():
     assert (action.abs() < 2.0).all() and action.std() > 0.3
     log_prob = actor.get_dist(batch.clone()).log_prob(action)
     assert torch.isfinite(log_prob).all()
+
+
+def test_a_mean_past_tanhs_float32_saturation_is_bounded_so_collected_actions_keep_their_log_probs():
+    actor = gaussian_actor()
+    with torch.no_grad():
+        logits_module(actor).bias2.fill_(30.0)  # float32's tanh is exactly 1 from about 8.7 on
+    _, (batch,) = collect([0], actor=actor)
+    loc = actor.module[0](batch.clone())["loc"]
+    assert loc.max() <= LOC_BOUND and loc.min() > LOC_BOUND - 0.01
+    # Unbounded, every action would be the clamp and be scored about 21 scales out (log pi ~ -230).
+    log_prob = actor.get_dist(batch.clone()).log_prob(batch["action"])
+    assert (log_prob > -20.0).all()
 
 
 def test_a_members_episodes_do_not_depend_on_its_neighbours():

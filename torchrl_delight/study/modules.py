@@ -95,14 +95,27 @@ def make_actor(n_obs: int, n_actions: int, hidden: int, seeds: list[int]) -> Pro
     )
 
 
+# The Gaussian's mean before the tanh is kept within +-LOC_BOUND (TorchRL's ``TanhNormal``
+# ``tanh_loc``/``upscale`` map, 5 by default). Unbounded, HalfCheetah's PPO means reached
+# +-30: float32's tanh rounds to +-1 from about 8.7 on, so a stored action no longer tells
+# which sample it was, its log-probability is read far in the tail, and PPO's ratio
+# overflowed (2 of 5 seeds went to NaN). Within +-5 a sample saturates only 3.7 scales out.
+LOC_BOUND = 5.0
+
+
+def bounded_loc(loc: torch.Tensor) -> torch.Tensor:
+    """``LOC_BOUND * tanh(loc / LOC_BOUND)``: the mean the tanh-Gaussian's base Normal is centred on."""
+    return (loc / LOC_BOUND).tanh() * LOC_BOUND
+
+
 class MemberScale(nn.Module):
-    """``loc -> (loc, scale)`` with a state-independent scale per member and action dimension.
+    """``loc -> (bounded_loc(loc), scale)`` with a state-independent scale per member and action dimension.
 
     TorchRL's PPO MuJoCo example (``sota-implementations/ppo``) pairs a ``TanhNormal``
     with ``tensordict.nn.AddStateIndependentNormalScale``; this is that, one learned
     ``log_scale`` of shape ``[K, 1, action_size]`` per population (``scale =
     exp(log_scale)``, initially ``exp(init)``), for ``loc`` of shape ``[K, N, d]``,
-    ``[K, d]`` or (one member) ``[d]``.
+    ``[K, d]`` or (one member) ``[d]``, with the mean bounded (:func:`bounded_loc`).
     """
 
     def __init__(self, members: int, action_size: int, init: float = 0.0):
@@ -111,7 +124,7 @@ class MemberScale(nn.Module):
 
     def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         log_scale = self.log_scale if loc.ndim == 3 else self.log_scale.reshape(loc.shape[:-1] + (-1,))
-        return loc, log_scale.exp().expand_as(loc)
+        return bounded_loc(loc), log_scale.exp().expand_as(loc)
 
 
 def make_gaussian_actor(
@@ -120,7 +133,7 @@ def make_gaussian_actor(
     """A tanh-squashed Gaussian policy onto ``[low, high]`` for each seed's member (actions ``"action"``, floats).
 
     The mean comes from the study's network (:class:`StackedMLP`), the scale is
-    state-independent (:class:`MemberScale`); ``TanhNormal`` maps the Gaussian into the
+    state-independent and the mean bounded (:class:`MemberScale`); ``TanhNormal`` maps the Gaussian into the
     task's bounds, so every action the environment sees is one the loss can score. Its
     density can exceed 1 (``-log pi < 0``), which is what ``surprisal_clip`` is for.
     """
@@ -155,7 +168,7 @@ def acting_policy(actor: ProbabilisticActor):
     log_scale = inner.module[1].module.log_scale.detach()  # a view: optimizer steps update it in place
 
     def act(x: torch.Tensor):
-        return forward(x), log_scale.exp()
+        return bounded_loc(forward(x)), log_scale.exp()
 
     return act
 
