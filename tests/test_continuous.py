@@ -177,7 +177,8 @@ def random_policy_return(episodes=50):
     # at eta = 1 it learns Pendulum slowly (about +150 after 600 episodes, seed 0), which
     # +experiment=continuous measures.
     ("dpg", ["method=dpg", "eta=10", "method.normalize_advantage=true", "episodes=600"], 150),
-    ("ppo", ["method=ppo", "env_steps=40960"], 250),  # 20 rollouts, 6,400 gradient steps
+    # PPO after 30 rollouts (9,600 gradient steps): about +640 over random here, seed 0.
+    ("ppo", ["method=ppo", "env_steps=61440"], 400),
 ])
 def test_a_short_pendulum_run_learns(tmp_path, arm, overrides, margin):
     result = train_in_process(tmp_path / arm, "env=pendulum", *overrides)
