@@ -114,6 +114,23 @@ def test_eta_sweep_outputs(tmp_path):
     assert entropy == vanilla_entropy == 0.6 and vanilla.startswith("201.0 ±")
 
 
+def test_delightful_dqn_at_several_etas_gets_its_eta_table_beside_dqn(tmp_path):
+    root = tmp_path / "dqn"
+    for seed in range(3):
+        fake_run(root, "cartpole", "dqn", seed, 200 + seed)
+        for eta, final in ((0.1, 300), (1.0, 190), (10.0, 201)):
+            fake_run(root, "cartpole", "delight_dqn", seed, final + seed, eta=eta)
+        fake_run(root, "acrobot", "delight_dqn", seed, 150 + seed)  # one eta only: no sweep there
+    report([root], tmp_path / "out")
+    rows = (tmp_path / "out" / "dqn_eta_sweep.md").read_text().splitlines()[2:]
+    assert [row.split("|")[1:3] for row in rows] == [[" cartpole ", " 0.1 "], [" cartpole ", " 1 "], [" cartpole ", " 10 "]]
+    verdicts = [row.split("|")[4].strip() for row in rows]
+    assert verdicts == ["D-DQN", "Vanilla", "no separation"]
+    assert all(row.split("|")[7].strip().startswith("201.0 ±") for row in rows)
+    report([root / "acrobot"], tmp_path / "acrobot_only")
+    assert not (tmp_path / "acrobot_only" / "dqn_eta_sweep.md").exists()
+
+
 SHUFFLED = {"surprisal_pairing": "shuffled"}
 MATCHED = {"entropy_bonus": "matched"}
 RELATIVE = {"temperature": "relative"}

@@ -14,6 +14,8 @@ Writes, under ``--out``:
 - ``relative_temperature.md`` and ``relative_temperature.png`` where runs with the
   scale-free temperature ran: each relative eta against vanilla on every task setting,
   and how often it wins and loses;
+- ``dqn_eta_sweep.md`` where Delightful DQN ran at several etas on a task: each eta's final
+  mean50 and late gate mean and spread beside DQN's;
 - ``continuous.md``, ``continuous_curves.png`` and ``continuous_surprisal.png`` where PPO
   runs exist (the continuous study): DPG, REINFORCE and PPO on each task, a winner only
   where one interval lies above both others', learning curves against env steps, and the
@@ -34,7 +36,9 @@ from torchrl_delight.study.report.continuous import continuous_arms, continuous_
 from torchrl_delight.study.report.figures import plot_curves, plot_diagnostics, plot_eta_sweep, plot_relative, plot_spread
 from torchrl_delight.study.report.runs import STUDY_VARIANT, Run, find_runs, metric_of, variant_of
 from torchrl_delight.study.report.stats import bootstrap_ci, curve_band, rolling_mean, winner
-from torchrl_delight.study.report.tables import controls_markdown, eta_grid, eta_markdown, relative_markdown, study_rows, table_markdown
+from torchrl_delight.study.report.tables import (
+    controls_markdown, dqn_eta_markdown, eta_grid, eta_markdown, relative_markdown, study_rows, table_markdown,
+)
 
 def report(roots: list[Path], out: Path) -> dict:
     runs, warnings = find_runs(roots)
@@ -57,6 +61,7 @@ def report(roots: list[Path], out: Path) -> dict:
     for name, text in (("eta_sweep.md", eta_markdown(grid) if any(len(v["etas"]) > 1 for v in grid.values()) else None),
                        ("eta_controls.md", controls_markdown(grid)),
                        ("relative_temperature.md", relative_markdown(grid)),
+                       ("dqn_eta_sweep.md", dqn_eta_markdown(study_runs)),
                        ("continuous.md", continuous_markdown(continuous_arms(runs)))):
         if text is not None:
             (out / name).write_text(text)

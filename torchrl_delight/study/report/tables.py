@@ -1,4 +1,4 @@
-"""The report's Markdown tables: the study's Table 3, the eta sweep, its controls and the relative temperature."""
+"""The report's Markdown tables: the study's Table 3, the eta sweep, its controls, the relative temperature and Delightful DQN's eta sweep."""
 
 from __future__ import annotations
 
@@ -155,6 +155,31 @@ def eta_markdown(grid: dict) -> str:
             diagnostics = " | ".join(late_text(runs["etas"][eta], column) for column in ("gate_mean", "gate_std", "gate_surprisal_corr", "entropy"))
             lines.append(f"| {task_label(env, shaping)} | {advantage} | {eta:g} | {cell.text()} "
                          f"| {verdict(cell, entry['vanilla'], env, 'DPG')} | {diagnostics} | {vanilla} |")
+    return "\n".join(lines) + "\n"
+
+
+def dqn_eta_markdown(runs: list[Run]) -> str | None:
+    """Delightful DQN's final mean50 at each eta of a task where it ran at several, beside DQN's."""
+    by_task = defaultdict(lambda: {"etas": defaultdict(list), "vanilla": []})
+    for run in runs:
+        if run.family == "dqn" and run.variant == STUDY_VARIANT:
+            entry = by_task[(run.env, run.shaping)]
+            (entry["etas"][run.eta] if run.gated else entry["vanilla"]).append(run)
+    swept = {key: entry for key, entry in by_task.items() if len(entry["etas"]) > 1}
+    if not swept:
+        return None
+    late = f"last {LATE_EPISODES} episodes"
+    lines = [f"| Environment | eta | Delightful DQN final mean50 | vs DQN | gate_mean, {late} | gate_std, {late} | DQN final mean50 (reference) |",
+             "|---|---|---|---|---|---|---|"]
+    for (env, shaping), entry in sorted(swept.items(), key=lambda item: sort_key((item[0][0], "dqn", item[0][1], False))):
+        column, _, higher = metric_of(env)
+        vanilla = summarize(entry["vanilla"], column) if entry["vanilla"] else None
+        for eta, gated_runs in sorted(entry["etas"].items()):
+            cell = summarize(gated_runs, column)
+            versus = winner(cell, vanilla, higher, "dqn") if vanilla else "n/a"
+            diagnostics = " | ".join(late_text(gated_runs, name) for name in ("gate_mean", "gate_std"))
+            lines.append(f"| {task_label(env, shaping)} | {eta:g} | {cell.text()} | {versus} | {diagnostics} "
+                         f"| {vanilla.text() if vanilla else 'n/a'} |")
     return "\n".join(lines) + "\n"
 
 
