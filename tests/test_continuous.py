@@ -81,7 +81,7 @@ def test_normal_draws_in_blocks_are_each_members_own_stream():
 
 
 def collect(seeds, episodes=1, actor=None):
-    actor = actor or gaussian_actor(seeds)
+    actor = gaussian_actor(seeds) if actor is None else actor
     collector = FastEpisodeCollector(
         "Pendulum-v1", acting_policy(actor), list(seeds), actions=TanhNormalActions(PENDULUM["action_low"], PENDULUM["action_high"])
     )
