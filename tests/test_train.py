@@ -182,7 +182,7 @@ def test_bad_input_is_refused_before_anything_runs(argv, message):
     assert str(info.value).startswith(message)
 
 
-def test_a_sweep_check_composes_each_structure_once_and_gives_hydras_configs():
+def test_sweep_configs_are_composed_once_per_structure_and_equal_hydras():
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
@@ -193,15 +193,23 @@ def test_a_sweep_check_composes_each_structure_once_and_gives_hydras_configs():
         [f"method={method}", f"seed={seed}", f"eta={eta}", "episodes=7", "env.lr_policy=0.01", "+experiment=study"]
         for method in ("dpg", "dqn") for seed in (0, 1) for eta in (0.3, 3)
     ] + [["env=acrobot", "seed=5", "buffer.prioritized=true", "env.reward_shaping=null"]]
+    jobs += [["seed=2", "hydra/launcher=joblib", f"hydra.launcher.n_jobs={n}", "progress=false"] for n in (1, 2)]
+    composes = []
+
+    def counted_compose(job):
+        composes.append(job)
+        return _compose(job, CONFIG_DIR)
+
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3", job_name="check"):
-        fast = [OmegaConf.to_container(cfg) for cfg in job_configs(jobs, CONFIG_DIR)]
+        fast = [OmegaConf.to_container(cfg) for cfg in job_configs(jobs, CONFIG_DIR, counted_compose)]
         slow = [OmegaConf.to_container(_compose(job, CONFIG_DIR)) for job in jobs]
     GlobalHydra.instance().clear()
-    for cfg in fast + slow:
-        del cfg["hydra"]["runtime"], cfg["hydra"]["job"], cfg["hydra"]["overrides"]  # what Hydra records of the command
-    assert fast == slow
+    # Hydra's own settings are a structure of their own: the two launcher jobs are composed each.
+    assert len(composes) == 2 + 1 + 2
+    assert fast == slow  # what Hydra records of each command line (its overrides, the run directory's name) included
     assert [cfg["seed"] for cfg in fast[:4]] == [0, 0, 1, 1] and fast[1]["eta"] == 3 and fast[4]["method"]["name"] == "dqn"
+    assert fast[1]["hydra"]["job"]["override_dirname"] == "+experiment=study,env.lr_policy=0.01,episodes=7,eta=3,method=dpg,seed=0"
 
 
 def test_the_control_preset_checks_every_run_it_would_train():

@@ -7,6 +7,7 @@ import itertools
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
+from hydra._internal.config_loader_impl import get_overrides_dirname
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import IntervalSweep, OverrideType
@@ -103,22 +104,27 @@ def _parsed(overrides: list[str]) -> list:
     return parsed
 
 
-def job_configs(jobs: list[list[str]], config_dir: Path):
-    """The config of each job, in order, as Hydra composes it, for checking.
+def job_configs(jobs: list[list[str]], config_dir: Path, compose=None):
+    """The config of each job, in order, as Hydra composes it.
 
-    Needs an initialised Hydra (``initialize_config_dir``). One compose per config
-    structure (:func:`_structure_and_values`); a job's plain values are set on a copy,
-    so what the ``hydra`` node records of the command line (``hydra.overrides``,
-    ``hydra.job``, ``hydra.runtime``) is that of the first job with the structure.
+    ``compose`` maps a job's overrides to its composed config, hydra node included
+    (default: :func:`hydra.compose` with ``return_hydra_config=True``, which needs an
+    initialised Hydra: ``initialize_config_dir``; a sweeper passes its config loader's
+    ``load_sweep_config``). It is called once per config structure
+    (:func:`_structure_and_values`); every other job's plain values are set on a copy,
+    and what Hydra records of a job's command line (``hydra.overrides.task``,
+    ``hydra.job.override_dirname``) is written for that job (:func:`_record_overrides`).
     """
+    compose = compose or (lambda job: _compose(job, config_dir))
     composed = {}
     for job in jobs:
         structure, values = _structure_and_values(job, config_dir)
         if structure not in composed:
-            composed[structure] = _compose(job, config_dir)
+            composed[structure] = compose(job)
         cfg = copy.deepcopy(composed[structure])
         for key, value in values:
             OmegaConf.update(cfg, key, value, merge=False)
+        _record_overrides(cfg, job)
         yield cfg
 
 
@@ -128,9 +134,10 @@ def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list
     Jobs of a sweep mostly differ in plain values (``seed=3``, ``eta=0.1``): composing
     one of them and setting the others' values on a copy gives the configs Hydra
     would compose (about 70 ms a compose here, over a minute for a large sweep).
-    Config-group choices, ``+``/``~`` overrides and non-scalar values shape the config
-    and are part of the structure; so are the names of the value keys, so a bad key
-    is reported by the compose of the first job that has it.
+    Config-group choices, ``+``/``~`` overrides, non-scalar values and Hydra's own
+    settings (``hydra.*``) shape the config and are part of the structure; so are the
+    names of the value keys, so a bad key is reported by the compose of the first job
+    that has it.
     """
     structure, values = [], []
     for override in OverridesParser.create().parse_overrides(job):
@@ -138,6 +145,7 @@ def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list
         plain = (
             override.type == OverrideType.CHANGE
             and override.package is None
+            and not override.is_hydra_override()
             and not (config_dir / key).is_dir()
             and "/" not in key
             and (value is None or isinstance(value, (bool, int, float, str)))
@@ -148,6 +156,18 @@ def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list
         else:
             structure.append(override.input_line)
     return tuple(structure), values
+
+
+def _record_overrides(cfg, job: list[str]) -> None:
+    """Write what Hydra's compose records of ``job``'s own overrides: ``hydra.overrides.task`` and
+    ``hydra.job.override_dirname`` (run directories are named by it)."""
+    task = [override for override in OverridesParser.create().parse_overrides(job) if not override.is_hydra_override()]
+    naming = cfg.hydra.job.config.override_dirname
+    with open_dict(cfg.hydra):
+        cfg.hydra.overrides.task = [override.input_line for override in task]
+        cfg.hydra.job.override_dirname = get_overrides_dirname(
+            overrides=task, exclude_keys=list(naming.exclude_keys), item_sep=naming.item_sep, kv_sep=naming.kv_sep
+        )
 
 
 def _check_plugins(overrides: list[str]) -> None:

@@ -17,6 +17,7 @@ directories from there (``population.manifest``, ``population.group``).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
@@ -25,6 +26,7 @@ from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from torchrl_delight.study.cli import job_configs
 from torchrl_delight.study.config import budget, check_run_dir
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.runlog import atomic_write_text
@@ -126,7 +128,7 @@ class GroupingSweeper(BasicSweeper):
         size = int(self.config.population.size)
         if size <= 1:
             return batch
-        jobs = [job for job in (self._describe(overrides) for overrides in batch) if job is not None]
+        jobs = [job for job in map(self._describe, batch, self._sweep_configs(batch)) if job is not None]
         groups = plan_groups(jobs, size, launcher_workers(self.config.hydra.launcher))
         # Absolute: a launcher may start the group's job in another working directory.
         # Named by this process too: a second command over the same sweep directory must not
@@ -148,9 +150,17 @@ class GroupingSweeper(BasicSweeper):
             for i, group in enumerate(groups)
         ]
 
-    def _describe(self, overrides) -> dict | None:
+    def _sweep_configs(self, batch):
+        """Each job's config as the config loader's ``load_sweep_config`` gives it, composed once per
+        config structure (:func:`~torchrl_delight.study.cli.job_configs`) where the primary configs are files."""
+        jobs = [list(overrides) for overrides in batch]
+        compose = functools.partial(self.hydra_context.config_loader.load_sweep_config, self.config)
+        sources = self.config.hydra.runtime.config_sources
+        config_dir = next((Path(s.path) for s in sources if s.provider == "main" and s.schema == "file"), None)
+        return job_configs(jobs, config_dir, compose) if config_dir is not None else map(compose, jobs)
+
+    def _describe(self, overrides, sweep_config: DictConfig) -> dict | None:
         """A job's run directory, config and group key; None for a finished run that will be skipped."""
-        sweep_config = self.hydra_context.config_loader.load_sweep_config(self.config, list(overrides))
         hydra_config = HydraConfig.instance()
         previous = hydra_config.cfg
         hydra_config.set_config(sweep_config)  # resolves ${hydra:...} in the run directory's name

@@ -25,8 +25,11 @@ class CategoricalActions:
         """Actions of the ``live`` slots (rows of ``logits`` flattened to ``[slots, actions]``); argmax if ``uniform`` is None."""
         n_actions = logits.shape[-1]
         if uniform is None:
-            return logits.argmax(-1).view(-1).numpy()[live]
-        cumulative = logits.softmax(-1).cumsum(-1).view(-1, n_actions).numpy()[live]
+            return _rows(logits.argmax(-1).numpy().reshape(-1), live)
+        if n_actions == 2:  # the CDF is the first action's probability alone: action 1 where it is below u
+            first = _rows(logits.softmax(-1).numpy().reshape(-1, 2), live)[:, 0]
+            return (first < uniform).astype(np.int64)
+        cumulative = _rows(logits.softmax(-1).cumsum(-1).numpy().reshape(-1, n_actions), live)
         # The first action whose cumulative probability exceeds u.
         index = (cumulative < uniform[:, None]).sum(-1)
         return np.minimum(index, n_actions - 1)
@@ -60,3 +63,8 @@ class TanhNormalActions:
             scale = scale.expand(*output[0].shape).reshape(-1, d)[torch.from_numpy(live)]
             loc = loc + scale * torch.from_numpy(normal.reshape(-1, d))
         return (self._mid + self._half * loc.tanh().clamp(-self._limit, self._limit)).numpy()
+
+
+def _rows(values: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """The ``live`` rows of ``values``; all of them without a copy where every slot is live."""
+    return values if len(live) == len(values) else values[live]

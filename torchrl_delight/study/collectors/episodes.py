@@ -152,19 +152,23 @@ class FastEpisodeCollector:
         lengths = np.zeros(self._obs.shape[1], dtype=np.int64)
         shaping = self.reward_shaping
         t = 0
+        n_slots = len(lengths)
         with torch.no_grad():
             while len(live):
                 actions = self._actions(self._obs[t], live)
                 obs, reward, terminated, truncated = self.envs.step(live, actions)
-                self._obs[t + 1, live] = obs
-                self._action[t, live] = actions
-                self._true_reward[t, live] = reward
+                rows = slice(None) if len(live) == n_slots else live  # a slice writes faster than an index
+                self._obs[t + 1, rows] = obs
+                self._action[t, rows] = actions
+                self._true_reward[t, rows] = reward
                 if shaping != "none":
-                    self._reward[t, live] = shaped_reward(shaping, reward, obs, terminated)
-                self._terminated[live] = terminated
-                self._truncated[live] = truncated
-                lengths[live] = t = t + 1
-                live = live[~(terminated | truncated)]
+                    self._reward[t, rows] = shaped_reward(shaping, reward, obs, terminated)
+                self._terminated[rows] = terminated
+                self._truncated[rows] = truncated
+                lengths[rows] = t = t + 1
+                ended = terminated | truncated
+                if ended.any():
+                    live = live[~ended]
         lengths = lengths.reshape(self.members, self.n_envs)
         batch = self._as_tensordict(counts, lengths)
         stats = [

@@ -93,7 +93,11 @@ class CartPoleSlots:
         return self.state[:, slot].astype(np.float32)
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
-        self._force[slots] = self._FORCES[actions]
+        every = len(slots) == len(self.steps)  # then ``slots`` is every slot, in order: no indexing needed
+        if every:
+            np.take(self._FORCES, actions, out=self._force)
+        else:
+            self._force[slots] = self._FORCES[actions]
         x, x_dot, theta, theta_dot = self.state
         cos, sin = np.cos(theta), np.sin(theta)
         temp = (self._force + self._POLE_MOMENT * np.square(theta_dot) * sin) / self._TOTAL_MASS
@@ -107,9 +111,9 @@ class CartPoleSlots:
         rates *= self.TAU
         self.state += rates
         self.steps += 1
-        state = self.state[:, slots]
+        state = self.state if every else self.state[:, slots]
         terminated = (np.abs(state[0]) > self.X_LIMIT) | (np.abs(state[2]) > self.THETA_LIMIT)
-        truncated = self.steps[slots] >= self.max_episode_steps
+        truncated = (self.steps if every else self.steps[slots]) >= self.max_episode_steps
         return state.T.astype(np.float32), self._rewards[: len(slots)], terminated, truncated
 
     def rng_state(self, slot: int) -> dict:
