@@ -40,6 +40,28 @@ def test_no_gate_reproduces_reinforce_loss(reduction):
         torch.testing.assert_close(p_gated.grad, p_vanilla.grad)
 
 
+@pytest.mark.parametrize("functional", [True, False])
+def test_direct_td1_path_reproduces_reinforce_loss_and_its_gradients(functional):
+    # With functional=False the critic is called once: V(s) keeps its graph for the critic's loss.
+    actor, value = discrete_actor(), critic()
+    vanilla = ReinforceLoss(copy.deepcopy(actor), copy.deepcopy(value), functional=functional)
+    gated = DelightReinforceLoss(actor, value, gate="none", functional=functional)
+    for loss in (gated, vanilla):
+        loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
+    calls = []
+    value.register_forward_hook(lambda *args: calls.append(1))
+    batch = transitions(batch=12)
+    out_gated, out_vanilla = gated(batch.clone()), vanilla(batch.clone())
+    for key in ("loss_actor", "loss_value"):
+        torch.testing.assert_close(out_gated[key], out_vanilla[key])
+    (out_gated["loss_actor"] + out_gated["loss_value"]).backward()
+    (out_vanilla["loss_actor"] + out_vanilla["loss_value"]).backward()
+    for p_gated, p_vanilla in zip(gated.parameters(), vanilla.parameters()):
+        torch.testing.assert_close(p_gated.grad, p_vanilla.grad)
+    # V(s) on the batch, V(s') where TD(1) bootstraps, and (functional) V(s) again for the critic's loss.
+    assert len(calls) == (3 if functional else 2)
+
+
 def test_actor_gradient_matches_closed_form_with_detached_gate():
     loss = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7)
     batch = with_advantage(transitions(batch=10), scale=2.0)

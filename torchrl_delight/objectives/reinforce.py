@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase, is_tensor_collection
 from tensordict.nn import CompositeDistribution, dispatch
 from torchrl.objectives import ReinforceLoss
-from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features
+from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features, distance_loss
 from torchrl.objectives.value import TD1Estimator
 
 from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, is_plain_estimator, loss_output
@@ -168,7 +168,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        advantage = self._advantage(tensordict).detach()
+        advantage, value = self._advantage(tensordict)
+        advantage = advantage.detach()
         diagnose = self._computes_diagnostics
         matched = self.entropy_bonus == "matched"
         log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=diagnose or matched)
@@ -189,7 +190,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             beta = self._matched_entropy_coefficient(advantage, temperature, mask)
             loss_actor = loss_actor - beta * _per_sample_entropy(entropy, log_prob)
 
-        loss_value, value_clip_fraction = self.loss_critic(tensordict)
+        loss_value, value_clip_fraction = self._critic_loss(tensordict, value)
         losses = {"loss_actor": loss_actor, "loss_value": loss_value}
         out = {name: self._reduced(value, tensordict, mask) for name, value in losses.items()}
         if value_clip_fraction is not None and not self.group_dims:  # one number for the whole batch: not per group
@@ -242,7 +243,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         standardized = standardize(advantage, mask, group_dims=self.group_dims)
         return torch.where(broadcast_groups(flags, advantage), standardized, advantage)
 
-    def _advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
+    def _advantage(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The advantage, and ``V(s)`` with its graph where computing it gave one (see :meth:`_critic_loss`)."""
         # As in ReinforceLoss: an advantage already in the batch is reused.
         advantage = tensordict.get(self.tensor_keys.advantage, None)
         estimator = self.value_estimator
@@ -250,23 +252,33 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             not self.delay_value and is_plain_estimator(estimator, TD1Estimator) and estimator.value_network is self.critic_network
         )
         if advantage is None and direct:
-            self._write_td1_advantage(tensordict)
-            advantage = tensordict.get(self.tensor_keys.advantage)
-        elif advantage is None:
+            value = self._write_td1_advantage(tensordict)
+            return tensordict.get(self.tensor_keys.advantage), value
+        if advantage is None:
             self.value_estimator(
                 tensordict,
                 params=self.critic_network_params.detach() if self.functional else None,
                 target_params=self.target_critic_network_params if self.functional else None,
             )
             advantage = tensordict.get(self.tensor_keys.advantage)
-        return advantage
+        return advantage, None
 
-    def _write_td1_advantage(self, tensordict: TensorDictBase) -> None:
+    def _critic_loss(self, tensordict: TensorDictBase, value: torch.Tensor | None):
+        """``ReinforceLoss.loss_critic``'s loss; from ``value`` (``V(s)`` with its graph) without calling the critic again."""
+        if value is None or self.clip_value:
+            return self.loss_critic(tensordict)
+        target = tensordict.get(self.tensor_keys.value_target)
+        return distance_loss(target, value, loss_function=self.loss_critic_type), None
+
+    def _write_td1_advantage(self, tensordict: TensorDictBase) -> torch.Tensor | None:
         """What the plain TD(1) estimator writes (advantage, value target, state value), computed directly.
 
         ``V(s)`` comes from one critic call on the batch; ``V(s')`` only where a return
         bootstraps from it (a trajectory cut short, and the batch's last step), which
         on whole episodes is a handful of states. The returns come from :func:`td1_returns`.
+        Where the critic is called with its own parameters (``functional=False``) and
+        gradients are on, ``V(s)`` keeps its graph and is returned, so that the critic's
+        loss reuses it; otherwise None.
         """
         keys = self.value_estimator.tensor_keys
         time_dim = tensordict.ndim - 1
@@ -274,19 +286,23 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         done = tensordict.get(("next", keys.done))
         terminated = tensordict.get(("next", keys.terminated), None)
         terminated = done if terminated is None else terminated
-        with torch.no_grad(), (
+        reused = not self.functional and torch.is_grad_enabled()
+        with contextlib.nullcontext() if reused else torch.no_grad(), (
             self.critic_network_params.detach().to_module(self.critic_network)
             if self.functional
             else contextlib.nullcontext()
         ):
-            value = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
-            next_value = self._bootstrap_values(tensordict.get("next"), done & ~terminated, value, time_dim)
+            value_with_graph = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
+            value = value_with_graph.detach()
+            with torch.no_grad():
+                next_value = self._bootstrap_values(tensordict.get("next"), done & ~terminated, value, time_dim)
         target = td1_returns(
             reward, next_value, done, terminated, float(self.value_estimator.gamma), time_dim=time_dim - reward.ndim
         )
         tensordict.set(keys.value_target, target)
         tensordict.set(keys.advantage, target - value)
         tensordict.set(keys.value, value)
+        return value_with_graph if reused else None
 
     def _bootstrap_values(self, following: TensorDictBase, cut: torch.Tensor, like: torch.Tensor, time_dim: int):
         """``V(s')`` where TD(1) reads it (``cut`` steps and the last one), zero elsewhere."""

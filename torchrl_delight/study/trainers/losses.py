@@ -38,6 +38,8 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> DelightRe
         normalize_advantage=per_member([bool(cfg.method.normalize_advantage) for cfg in cfgs]),
         loss_critic_type=method.loss_critic_type,
         group_dims=1,
+        # The networks' own parameters (which the optimizer steps), not swapped in per call.
+        functional=False,
     )
     if method.advantage == "gae":
         loss.make_value_estimator(ValueEstimators.GAE, gamma=cfgs[0].env.gamma, lmbda=float(method.gae_lambda))
