@@ -118,18 +118,19 @@ def job_configs(jobs: list[list[str]], config_dir: Path, compose=None):
     compose = compose or (lambda job: _compose(job, config_dir))
     composed = {}
     for job in jobs:
-        structure, values = _structure_and_values(job, config_dir)
+        parsed = OverridesParser.create().parse_overrides(job)
+        structure, values = _structure_and_values(parsed, config_dir)
         if structure not in composed:
             composed[structure] = compose(job)
         cfg = copy.deepcopy(composed[structure])
         for key, value in values:
             OmegaConf.update(cfg, key, value, merge=False)
-        _record_overrides(cfg, job)
+        _record_overrides(cfg, parsed)
         yield cfg
 
 
-def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list[tuple[str, object]]]:
-    """A job's overrides split into what shapes its config and plain values set on it.
+def _structure_and_values(parsed: list, config_dir: Path) -> tuple[tuple, list[tuple[str, object]]]:
+    """A job's (parsed) overrides split into what shapes its config and plain values set on it.
 
     Jobs of a sweep mostly differ in plain values (``seed=3``, ``eta=0.1``): composing
     one of them and setting the others' values on a copy gives the configs Hydra
@@ -140,7 +141,7 @@ def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list
     that has it.
     """
     structure, values = [], []
-    for override in OverridesParser.create().parse_overrides(job):
+    for override in parsed:
         key, value = override.key_or_group, override.value()
         plain = (
             override.type == OverrideType.CHANGE
@@ -158,10 +159,10 @@ def _structure_and_values(job: list[str], config_dir: Path) -> tuple[tuple, list
     return tuple(structure), values
 
 
-def _record_overrides(cfg, job: list[str]) -> None:
-    """Write what Hydra's compose records of ``job``'s own overrides: ``hydra.overrides.task`` and
-    ``hydra.job.override_dirname`` (run directories are named by it)."""
-    task = [override for override in OverridesParser.create().parse_overrides(job) if not override.is_hydra_override()]
+def _record_overrides(cfg, parsed: list) -> None:
+    """Write what Hydra's compose records of a job's own (parsed) overrides: ``hydra.overrides.task``
+    and ``hydra.job.override_dirname`` (run directories are named by it)."""
+    task = [override for override in parsed if not override.is_hydra_override()]
     naming = cfg.hydra.job.config.override_dirname
     with open_dict(cfg.hydra):
         cfg.hydra.overrides.task = [override.input_line for override in task]

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from torchrl_delight.study.envs.slots import slot_index
+
 
 class CategoricalActions:
     """Integer actions drawn from ``softmax(logits)`` by inverse CDF, one uniform draw each."""
@@ -24,12 +26,13 @@ class CategoricalActions:
     def __call__(self, logits: torch.Tensor, live: np.ndarray, uniform: np.ndarray | None) -> np.ndarray:
         """Actions of the ``live`` slots (rows of ``logits`` flattened to ``[slots, actions]``); argmax if ``uniform`` is None."""
         n_actions = logits.shape[-1]
+        rows = slot_index(live, logits.numel() // n_actions)
         if uniform is None:
-            return _rows(logits.argmax(-1).numpy().reshape(-1), live)
+            return logits.argmax(-1).numpy().reshape(-1)[rows]
         if n_actions == 2:  # the CDF is the first action's probability alone: action 1 where it is below u
-            first = _rows(logits.softmax(-1).numpy().reshape(-1, 2), live)[:, 0]
+            first = logits.softmax(-1).numpy().reshape(-1, 2)[rows, 0]
             return (first < uniform).astype(np.int64)
-        cumulative = _rows(logits.softmax(-1).cumsum(-1).numpy().reshape(-1, n_actions), live)
+        cumulative = logits.softmax(-1).cumsum(-1).numpy().reshape(-1, n_actions)[rows]
         # The first action whose cumulative probability exceeds u.
         index = (cumulative < uniform[:, None]).sum(-1)
         return np.minimum(index, n_actions - 1)
@@ -64,7 +67,3 @@ class TanhNormalActions:
             loc = loc + scale * torch.from_numpy(normal.reshape(-1, d))
         return (self._mid + self._half * loc.tanh().clamp(-self._limit, self._limit)).numpy()
 
-
-def _rows(values: np.ndarray, live: np.ndarray) -> np.ndarray:
-    """The ``live`` rows of ``values``; all of them without a copy where every slot is live."""
-    return values if len(live) == len(values) else values[live]

@@ -20,7 +20,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl_delight.study.collectors.actions import CategoricalActions, TanhNormalActions
 from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
 from torchrl_delight.study.envs import shaped_reward
-from torchrl_delight.study.envs.slots import make_slots
+from torchrl_delight.study.envs.slots import make_slots, slot_index
 from torchrl_delight.study.replay import nested_tensordict
 
 # Seeds of the environments of one run: env i starts from seed + ENV_SEED_STRIDE * i.
@@ -157,7 +157,7 @@ class FastEpisodeCollector:
             while len(live):
                 actions = self._actions(self._obs[t], live)
                 obs, reward, terminated, truncated = self.envs.step(live, actions)
-                rows = slice(None) if len(live) == n_slots else live  # a slice writes faster than an index
+                rows = slot_index(live, n_slots)
                 self._obs[t + 1, rows] = obs
                 self._action[t, rows] = actions
                 self._true_reward[t, rows] = reward

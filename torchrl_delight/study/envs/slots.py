@@ -18,6 +18,12 @@ from gymnasium.utils import seeding
 from torchrl_delight.study.envs.tasks import env_rng_state, make_gym_env, set_env_rng_state
 
 
+def slot_index(slots: np.ndarray, n_slots: int) -> np.ndarray | slice:
+    """``slots`` (sorted, distinct) as an index: a slice where it is every one of ``n_slots``,
+    which reads and writes arrays faster than an index array does."""
+    return slice(None) if len(slots) == n_slots else slots
+
+
 class GymSlots:
     """One Gymnasium environment per slot, stepped one after another."""
 
@@ -93,11 +99,8 @@ class CartPoleSlots:
         return self.state[:, slot].astype(np.float32)
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
-        every = len(slots) == len(self.steps)  # then ``slots`` is every slot, in order: no indexing needed
-        if every:
-            np.take(self._FORCES, actions, out=self._force)
-        else:
-            self._force[slots] = self._FORCES[actions]
+        index = slot_index(slots, len(self.steps))
+        self._force[index] = self._FORCES[actions]
         x, x_dot, theta, theta_dot = self.state
         cos, sin = np.cos(theta), np.sin(theta)
         temp = (self._force + self._POLE_MOMENT * np.square(theta_dot) * sin) / self._TOTAL_MASS
@@ -111,9 +114,9 @@ class CartPoleSlots:
         rates *= self.TAU
         self.state += rates
         self.steps += 1
-        state = self.state if every else self.state[:, slots]
+        state = self.state[:, index]
         terminated = (np.abs(state[0]) > self.X_LIMIT) | (np.abs(state[2]) > self.THETA_LIMIT)
-        truncated = (self.steps if every else self.steps[slots]) >= self.max_episode_steps
+        truncated = self.steps[index] >= self.max_episode_steps
         return state.T.astype(np.float32), self._rewards[: len(slots)], terminated, truncated
 
     def rng_state(self, slot: int) -> dict:
