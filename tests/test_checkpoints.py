@@ -72,3 +72,14 @@ def test_a_checkpoint_of_another_layout_is_refused_in_one_line(tmp_path):
     result = train_command("episodes=6", "checkpoint_every=2", "resume=true", f"hydra.run.dir={tmp_path}")
     assert_refused_in_one_line(result, tmp_path, before)
     assert "it holds no member state: written by another version of train.py" in result.stderr
+
+
+def test_a_checkpoint_of_other_parameter_shapes_is_refused_in_one_line(tmp_path):
+    before = interrupted_run(tmp_path)
+    checkpoint = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    params = checkpoint["member"]["params"]
+    params[0] = params[0].t().contiguous()  # as an earlier version laid out the first layer's weights
+    torch.save(checkpoint, tmp_path / "checkpoint.pt")
+    result = train_command("episodes=6", "checkpoint_every=2", "resume=true", f"hydra.run.dir={tmp_path}")
+    assert_refused_in_one_line(result, tmp_path, before)
+    assert "written by another version of train.py or for another network" in result.stderr

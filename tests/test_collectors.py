@@ -9,6 +9,7 @@ from torchrl.objectives import ValueEstimators
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 from torchrl_delight.study.collectors import (
+    CategoricalActions,
     EpsilonGreedy,
     FastEpisodeCollector,
     FastTransitionRunner,
@@ -20,13 +21,13 @@ from torchrl_delight.study.envs import shaped_reward, terrain_height
 from torchrl_delight.study.envs.transforms import RewardShaping, make_torchrl_env
 from helpers import critic as helper_critic
 from helpers import discrete_actor, q_actor
-from torchrl_delight.study.modules import logits_module, make_actor, make_q_network, q_module
+from torchrl_delight.study.modules import acting_policy, make_actor, make_q_network, q_module
 from torchrl_delight.study.replay import PrioritizedTransitionBuffer, TransitionBuffer
 from training import train_in_process
 
 
 def fast_collector(env_id, actor, seeds, n_envs=1, shaping="none", deterministic=False):
-    return FastEpisodeCollector(env_id, logits_module(actor), seeds, n_envs, shaping, deterministic=deterministic)
+    return FastEpisodeCollector(env_id, acting_policy(actor), seeds, n_envs, shaping, deterministic=deterministic)
 
 
 def member_batch(batch, k):
@@ -71,6 +72,34 @@ def test_fast_episode_batch_layout():
         assert torch.equal(member["next", "observation"][:-1][same_episode], member["observation"][1:][same_episode])
         assert all(s.true_return == s.length for s in stats[k])  # CartPole: +1 per step
         assert episode_stats(member) == stats[k]
+
+
+def test_the_numpy_acting_forward_is_the_network_and_follows_its_weights():
+    network = make_actor(4, 3, 16, [0, 1, 2]).module[0].module
+    act = network.acting_forward()
+    x = torch.randn(3, 5, 4)
+    assert np.allclose(act(x.numpy()), network(x).detach().numpy(), atol=1e-6)
+    with torch.no_grad():  # as an optimizer step writes: in place
+        network.weight1.mul_(-2.0)
+        network.bias2.add_(1.0)
+    assert np.allclose(act(x.numpy()), network(x).detach().numpy(), atol=1e-5)
+
+
+@pytest.mark.parametrize("n_actions", [2, 3, 4])
+def test_categorical_actions_are_the_inverse_cdf_of_the_softmax(n_actions):
+    generator = torch.Generator().manual_seed(n_actions)
+    logits = 3 * torch.randn(6, 1, n_actions, generator=generator)
+    cdf = torch.softmax(logits.double(), -1).cumsum(-1).reshape(6, n_actions)
+    live = np.array([0, 2, 3, 5])
+    sampler = CategoricalActions()
+    for u in np.linspace(0.0, 0.999, 400, dtype=np.float32):
+        uniform = np.full(len(live), u, dtype=np.float32)
+        expected = (cdf[live] < float(u)).sum(-1).clamp(max=n_actions - 1).numpy()
+        near = (cdf[live] - float(u)).abs().min(-1).values.numpy() < 1e-6  # rounding may go either way there
+        actions = sampler(logits.numpy(), live, uniform)
+        assert actions.dtype == np.int64
+        assert (actions[~near] == expected[~near]).all(), u
+    assert (sampler(logits.numpy(), live, None) == logits.reshape(6, -1).argmax(-1).numpy()[live]).all()
 
 
 def test_a_member_that_sits_out_takes_no_step_and_others_are_unaffected():
@@ -142,7 +171,7 @@ def test_fast_and_torchrl_transition_runners_fill_the_buffer_alike():
     buffers = []
     for runner_class in (FastTransitionRunner, TorchRLTransitionRunner):
         # greedy: TorchRL's Collector resets the env with its own draws, so random actions would not line up
-        policy = EpsilonGreedy(q_module(q), 2, [1])
+        policy = EpsilonGreedy(q_module(q).acting_forward(), 2, [1])
         policy.epsilon = [0.0]
         runner = (
             runner_class("CartPole-v1", "none", [5])
@@ -162,16 +191,16 @@ def test_fast_and_torchrl_transition_runners_fill_the_buffer_alike():
 def test_epsilon_greedy_members_draw_from_their_own_streams():
     q = make_q_network(4, 3, 16, [0, 1, 2])
     observation = torch.randn(3, 4)
-    population = EpsilonGreedy(q_module(q), 3, [10, 11, 12])
+    population = EpsilonGreedy(q_module(q).acting_forward(), 3, [10, 11, 12])
     population.epsilon = [1.0, 0.0, 0.5]
-    alone = EpsilonGreedy(q_module(make_q_network(4, 3, 16, [2])), 3, [12])
+    alone = EpsilonGreedy(q_module(make_q_network(4, 3, 16, [2])).acting_forward(), 3, [12])
     alone.epsilon = [0.5]
     greedy = q_module(q)(observation).argmax(-1).tolist()
     for _ in range(20):
-        actions = population(observation, [True, True, True])
+        actions = population(observation.numpy(), [True, True, True])
         assert actions[1] == greedy[1]
-        assert actions[2] == alone(observation[2:])[0]  # member 2's draws do not depend on its neighbours
-    assert population(observation, [False, True, False]) == [None, greedy[1], None]
+        assert actions[2] == alone(observation[2:].numpy())[0]  # member 2's draws do not depend on its neighbours
+    assert population(observation.numpy(), [False, True, False]) == [None, greedy[1], None]
 
 
 def test_transition_buffer_samples_torchrl_layout_and_wraps_around():

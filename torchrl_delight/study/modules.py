@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
@@ -23,8 +24,9 @@ CRITIC_SEED_OFFSET = 7_919
 class StackedMLP(nn.Module):
     """``len(seeds)`` independent Linear-ReLU-Linear networks, evaluated together.
 
-    Weights are ``[K, n_in, n_out]`` tensors and a forward is two ``torch.baddbmm``
-    calls, so member ``k``'s output is computed from its own weights only, among K
+    Weights are ``[K, n_out, n_in]`` tensors (each member's as ``nn.Linear`` lays out
+    its weight) and a forward is two ``torch.baddbmm`` calls on their transposed views,
+    so member ``k``'s output is computed from its own weights only, among K
     members as alone (to float rounding: CPU kernels may round differently for
     different K, e.g. on a one-output layer). Member ``k`` is initialised from its own seed,
     as ``nn.Linear`` initialises (uniform in ``+-1/sqrt(fan_in)``), so its start does
@@ -42,9 +44,12 @@ class StackedMLP(nn.Module):
         for generator in generators:  # each member's two layers from its own stream, in order
             for layer, (fan_in, fan_out) in zip(layers, shapes):
                 layer.append(self._layer(fan_in, fan_out, generator))
-        self.weight1 = nn.Parameter(torch.stack([w for w, _ in layers[0]]))
+        # Stored [K, out, in]: a batch times a transposed weight is about half the time of the
+        # [K, in, out] layout's product on a many-row batch, for a few-output layer above all
+        # (`python benchmarks/dqn_update.py`, docs/performance.md).
+        self.weight1 = nn.Parameter(torch.stack([w.t() for w, _ in layers[0]]).contiguous())
         self.bias1 = nn.Parameter(torch.stack([b for _, b in layers[0]]))
-        self.weight2 = nn.Parameter(torch.stack([w for w, _ in layers[1]]))
+        self.weight2 = nn.Parameter(torch.stack([w.t() for w, _ in layers[1]]).contiguous())
         self.bias2 = nn.Parameter(torch.stack([b for _, b in layers[1]]))
 
     @staticmethod
@@ -62,22 +67,29 @@ class StackedMLP(nn.Module):
         shape = x.shape
         if x.ndim < 3:
             x = x.reshape(self.members, 1, shape[-1])
-        hidden = torch.baddbmm(self.bias1, x, self.weight1).relu_()
-        out = torch.baddbmm(self.bias2, hidden, self.weight2)
+        hidden = torch.baddbmm(self.bias1, x, self.weight1.mT).relu_()
+        out = torch.baddbmm(self.bias2, hidden, self.weight2.mT)
         return out.reshape(*shape[:-1], out.shape[-1]) if len(shape) < 3 else out
 
     def acting_forward(self):
-        """A no-grad ``[K, N, n_in] -> [K, N, n_out]`` function for acting, the same arithmetic as :meth:`forward`.
+        """A NumPy ``[K, N, n_in] -> [K, N, n_out]`` function for acting (float32 arrays in and out).
 
-        It reads detached views of the weights, which optimizer steps and checkpoint
-        loads update in place, and skips ``nn.Module``'s call machinery: on the
-        collectors' one-state-per-member calls that machinery costs about as much as the
-        two matrix products.
+        The network of :meth:`forward`, evaluated by NumPy on views of the weights, which
+        optimizer steps and checkpoint loads update in place. The collectors call it once
+        per env step with one state per member: on arrays that small a NumPy call costs a
+        fraction of a torch call (and of ``nn.Module``'s call machinery), and the
+        collectors' environments and samplers work on NumPy arrays anyway.
         """
-        weight1, bias1, weight2, bias2 = (p.detach() for p in (self.weight1, self.bias1, self.weight2, self.bias2))
+        weight1, weight2 = (p.detach().numpy().transpose(0, 2, 1) for p in (self.weight1, self.weight2))
+        bias1, bias2 = self.bias1.detach().numpy(), self.bias2.detach().numpy()
 
-        def act(x: torch.Tensor) -> torch.Tensor:
-            return torch.baddbmm(bias2, torch.baddbmm(bias1, x, weight1).relu_(), weight2)
+        def act(x: np.ndarray) -> np.ndarray:
+            hidden = np.matmul(x, weight1)
+            hidden += bias1
+            np.maximum(hidden, 0.0, out=hidden)
+            out = np.matmul(hidden, weight2)
+            out += bias2
+            return out
 
         return act
 
@@ -160,15 +172,16 @@ def make_policy(task: dict, hidden: int, seeds: list[int]) -> ProbabilisticActor
 
 
 def acting_policy(actor: ProbabilisticActor):
-    """A no-grad ``[K, N, obs]`` function for the fast collector: logits, or ``(loc, scale)`` of a Gaussian actor."""
+    """A ``[K, N, obs]`` NumPy-array function for the fast collectors: logits (a NumPy array),
+    or ``(loc, scale)`` of a Gaussian actor (no-grad tensors)."""
     forward = logits_module(actor).acting_forward()
     inner = actor.module[0]
     if not isinstance(inner, TensorDictSequential):
         return forward
     log_scale = inner.module[1].module.log_scale.detach()  # a view: optimizer steps update it in place
 
-    def act(x: torch.Tensor):
-        return bounded_loc(forward(x)), log_scale.exp()
+    def act(x: np.ndarray):
+        return bounded_loc(torch.from_numpy(forward(x))), log_scale.exp()
 
     return act
 

@@ -23,18 +23,22 @@ class CategoricalActions:
     def storage(self, steps: int, slots: int) -> np.ndarray:
         return np.zeros((steps, slots), dtype=np.int64)
 
-    def __call__(self, logits: torch.Tensor, live: np.ndarray, uniform: np.ndarray | None) -> np.ndarray:
+    def __call__(self, logits: np.ndarray, live: np.ndarray, uniform: np.ndarray | None) -> np.ndarray:
         """Actions of the ``live`` slots (rows of ``logits`` flattened to ``[slots, actions]``); argmax if ``uniform`` is None."""
         n_actions = logits.shape[-1]
-        rows = slot_index(live, logits.numel() // n_actions)
+        logits = logits.reshape(-1, n_actions)
+        rows = slot_index(live, len(logits))
         if uniform is None:
-            return logits.argmax(-1).numpy().reshape(-1)[rows]
+            return logits.argmax(-1)[rows]
+        logits = logits[rows]
         if n_actions == 2:  # the CDF is the first action's probability alone: action 1 where it is below u
-            first = logits.softmax(-1).numpy().reshape(-1, 2)[rows, 0]
+            # softmax(l)[0] = sigmoid(l0 - l1), through tanh, which cannot overflow
+            first = 0.5 + 0.5 * np.tanh(0.5 * (logits[:, 0] - logits[:, 1]))
             return (first < uniform).astype(np.int64)
-        cumulative = logits.softmax(-1).cumsum(-1).numpy().reshape(-1, n_actions)[rows]
+        weights = np.exp(logits - logits.max(-1, keepdims=True))
+        cumulative = np.cumsum(weights, -1)
         # The first action whose cumulative probability exceeds u.
-        index = (cumulative < uniform[:, None]).sum(-1)
+        index = (cumulative < (uniform * cumulative[:, -1])[:, None]).sum(-1)
         return np.minimum(index, n_actions - 1)
 
 

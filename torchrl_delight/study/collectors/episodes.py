@@ -86,11 +86,11 @@ class FastEpisodeCollector:
     """Runs each member's ``n_envs`` Gymnasium environments to the end of one episode each.
 
     A population's members (one per seed) are stepped side by side: one policy call
-    per step for all of them (``policy`` maps ``[K, n_envs, obs]`` to what ``actions``
-    reads: ``[K, n_envs, actions]`` logits for the default
+    per step for all of them (``policy`` maps a ``[K, n_envs, obs]`` NumPy array to what
+    ``actions`` reads: ``[K, n_envs, actions]`` logits, a NumPy array, for the default
     :class:`~torchrl_delight.study.collectors.actions.CategoricalActions`, as
     :class:`~torchrl_delight.study.modules.StackedMLP` and its ``acting_forward()``
-    give; ``(loc, scale)`` for
+    give; ``(loc, scale)`` tensors for
     :class:`~torchrl_delight.study.collectors.actions.TanhNormalActions`; it is called
     under ``torch.no_grad``), one environment step per live episode
     (:func:`~torchrl_delight.study.envs.slots.make_slots`).
@@ -111,7 +111,7 @@ class FastEpisodeCollector:
     def __init__(
         self,
         env_id: str,
-        policy: Callable[[torch.Tensor], object],
+        policy: Callable[[np.ndarray], object],
         seeds: list[int],
         n_envs: int = 1,
         reward_shaping: str = "none",
@@ -193,7 +193,7 @@ class FastEpisodeCollector:
 
     def _actions(self, observation: np.ndarray, live: np.ndarray) -> np.ndarray:
         """The live slots' actions from one policy call (every slot's ``observation``); member k's draws come from its stream."""
-        output = self.policy(torch.from_numpy(observation).view(self.members, self.n_envs, -1))
+        output = self.policy(observation.reshape(self.members, self.n_envs, -1))
         if self.deterministic:
             return self.sampler(output, live, None)
         members = live // self.n_envs if self.n_envs > 1 else live

@@ -39,7 +39,7 @@ class RolloutCollector:
     def __init__(
         self,
         env_id: str,
-        policy: Callable[[torch.Tensor], object],
+        policy: Callable[[np.ndarray], object],
         seeds: list[int],
         steps: int,
         actions: CategoricalActions | TanhNormalActions | None = None,
@@ -78,7 +78,7 @@ class RolloutCollector:
                     self._current[k] = self.envs.reset(int(k), seed=self._seeds[k] if self._first_reset[k] else None)
                     self._first_reset[k] = self._needs_reset[k] = False
                 self._obs[t] = self._current
-                output = self.policy(torch.from_numpy(self._current).view(K, 1, -1))
+                output = self.policy(self._current.reshape(K, 1, -1))
                 actions = self.sampler(output, everyone, self._draws.take(draw_members, per_action))
                 obs, reward, terminated, truncated = self.envs.step(everyone, actions)
                 self._action[t], self._reward[t] = actions, reward

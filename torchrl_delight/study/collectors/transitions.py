@@ -7,12 +7,12 @@ solo run is a population of one.
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
 
 import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torch import nn
 from torchrl.collectors import Collector
 
 from torchrl_delight.study.collectors.common import EpisodeStats, seeded_torchrl_env
@@ -23,21 +23,21 @@ from torchrl_delight.study.envs.slots import make_slots
 class EpsilonGreedy:
     """Each member's ``argmax_a Q_k(s, a)``, or a uniform random action with probability ``epsilon[k]``.
 
-    ``q_values`` maps ``[K, obs]`` to ``[K, actions]`` (a
-    :class:`~torchrl_delight.study.modules.StackedMLP`); it is called once per call,
-    and only when some member exploits. Member k draws from its own Python ``random``
+    ``q_values`` maps a ``[K, N, obs]`` NumPy array to ``[K, N, actions]`` Q-values (a
+    :class:`~torchrl_delight.study.modules.StackedMLP`'s ``acting_forward()``); it is
+    called once per call, and only when some member exploits. Member k draws from its own Python ``random``
     stream (seeded by its seed, saved in its checkpoint): a draw there costs a tenth
     of a torch one. Set ``epsilon[k]`` from the schedule before each of k's episodes.
     """
 
-    def __init__(self, q_values: nn.Module, n_actions: int, seeds: list[int] = (0,)):
+    def __init__(self, q_values: Callable[[np.ndarray], np.ndarray], n_actions: int, seeds: list[int] = (0,)):
         self.q_values = q_values
         self.n_actions = n_actions
         self.epsilon = [1.0] * len(seeds)
         self._rngs = [random.Random(int(seed)) for seed in seeds]
 
-    def __call__(self, observation: torch.Tensor, active: list[bool] | None = None) -> list[int | None]:
-        """Actions for ``[K, obs]`` observations; None for the members not ``active``."""
+    def __call__(self, observation: np.ndarray, active: list[bool] | None = None) -> list[int | None]:
+        """Actions for ``[K, obs]`` observations (a NumPy array); None for the members not ``active``."""
         actions: list[int | None] = [None] * len(self._rngs)
         greedy = []
         for k, rng in enumerate(self._rngs):
@@ -48,8 +48,7 @@ class EpsilonGreedy:
             else:
                 greedy.append(k)
         if greedy:
-            with torch.no_grad():
-                best = self.q_values(observation).argmax(-1).tolist()
+            best = self.q_values(observation[:, None, :])[:, 0].argmax(-1).tolist()
             for k in greedy:
                 actions[k] = best[k]
         return actions
@@ -70,11 +69,11 @@ class EpsilonGreedyModule(TensorDictModuleBase):
         self.in_keys, self.out_keys = ["observation"], ["action"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        observation = tensordict.get("observation")
+        observation = tensordict.get("observation").numpy()
         if observation.ndim == 1:
-            action = torch.tensor(self.policy(observation.unsqueeze(0))[0])
+            action = torch.tensor(self.policy(observation[None])[0])
         else:
-            action = torch.tensor([self.policy(row.unsqueeze(0))[0] for row in observation])
+            action = torch.tensor([self.policy(row[None])[0] for row in observation])
         tensordict.set("action", action)
         return tensordict
 
@@ -108,7 +107,7 @@ class FastTransitionRunner:
                 self._episodes_started[k] += 1
                 self._in_episode[k] = True
                 self._returns[k] = [0.0, 0.0, 0]
-        actions = policy(torch.from_numpy(self._obs), active)
+        actions = policy(self._obs, active)
         stepping = [k for k, on in enumerate(active) if on]
         next_obs, rewards, terminated, truncated = self.envs.step(
             np.array(stepping, dtype=np.int64), np.array([actions[k] for k in stepping], dtype=np.int64)

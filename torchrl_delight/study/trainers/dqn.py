@@ -116,7 +116,7 @@ def train_dqn(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -
     replay = make_buffer(
         first.buffer.size, task["observation_size"], seeds, first.buffer.prioritized, first.buffer.alpha, first.buffer.beta
     )
-    policy = EpsilonGreedy(q_module(q_network), task["n_actions"], seeds)
+    policy = EpsilonGreedy(q_module(q_network).acting_forward(), task["n_actions"], seeds)
     runner = make_runner(cfgs, policy)
     learner = Learner(loss, optimizer, replay, first.buffer.batch_size, method.learning_starts, method.diagnostics_every)
     tensors = [*loss.value_network_params.values(True, True), *loss.target_value_network_params.values(True, True)]

@@ -27,6 +27,15 @@ class MemberState:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        """Raises ValueError, before writing anything, if the saved tensors are not this population's shapes."""
+        params = state["params"]
+        shapes = [tuple(t.shape[1:]) for t in self.tensors]
+        saved = [tuple(value.shape) for value in params]
+        if saved != shapes:
+            raise ValueError(
+                f"its parameters have shapes {saved}, this run's network {shapes}: "
+                "written by another version of train.py or for another network"
+            )
         with torch.no_grad():
             for tensor, value in zip(self.tensors, state["params"]):
                 tensor[self.k].copy_(value)

@@ -40,7 +40,10 @@ class RunBook:
                 reason = f"it holds no {', '.join(missing)} state: written by another version of train.py"
                 raise ConfigError(unreadable_checkpoint(self.run_dir / CHECKPOINT_FILE, reason))
             for name, part in self.parts.items():
-                part.load_state_dict(restored[name])
+                try:
+                    part.load_state_dict(restored[name])
+                except ValueError as error:  # a part's own check of what it is given
+                    raise ConfigError(unreadable_checkpoint(self.run_dir / CHECKPOINT_FILE, error)) from None
             self.episode, self.env_steps = restored["episode"], restored["env_steps"]
             self.wall_seconds = restored["wall_seconds"]
             set_rng_state(restored["rng"])
