@@ -62,6 +62,31 @@ def test_direct_td1_path_reproduces_reinforce_loss_and_its_gradients(functional)
     assert len(calls) == (3 if functional else 2)
 
 
+@pytest.mark.parametrize("functional", [True, False])
+def test_networks_called_directly_give_what_their_tensordict_calls_give(functional):
+    # A forward hook on a network sends its calls through TensorDictModule again.
+    direct = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7, functional=functional)
+    through_tensordict = copy.deepcopy(direct)
+    assert direct._plain_actor is not None and direct._plain_critic is not None
+    calls = []
+    for network in (through_tensordict.actor_network.module[0], through_tensordict.critic_network):
+        network.register_forward_hook(lambda *args: calls.append(1))
+    for loss in (direct, through_tensordict):
+        loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
+    batch = transitions(batch=12)
+    batches = [batch.clone(), batch.clone()]
+    outs = [loss(batch) for loss, batch in zip((direct, through_tensordict), batches)]
+    assert calls  # the hooked copy went through TensorDictModule
+    for key in outs[0].keys():
+        torch.testing.assert_close(outs[0][key], outs[1][key])
+    for key in ("logits", "advantage", "value_target", "state_value"):  # what each path leaves in the batch
+        torch.testing.assert_close(batches[0][key], batches[1][key])
+    for out in outs:
+        (out["loss_actor"] + out["loss_value"]).backward()
+    for p_direct, p_other in zip(direct.parameters(), through_tensordict.parameters()):
+        torch.testing.assert_close(p_direct.grad, p_other.grad)
+
+
 def test_actor_gradient_matches_closed_form_with_detached_gate():
     loss = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7)
     batch = with_advantage(transitions(batch=10), scale=2.0)

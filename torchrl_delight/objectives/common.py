@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule
 from tensordict.utils import unravel_key_list
+from torch import nn
+from torchrl.modules import ValueOperator
 
 from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean, relative_temperature
 
@@ -287,3 +290,31 @@ def loss_output(values: dict[str, torch.Tensor]) -> TensorDict:
     small DQN step.
     """
     return TensorDict._new_unsafe(values, batch_size=torch.Size([]))
+
+
+def plain_module(network) -> tuple[nn.Module, str, str] | None:
+    """``(module, in_key, out_key)`` where calling ``module`` on one tensor is all ``network`` does, else None.
+
+    That is a :class:`~tensordict.nn.TensorDictModule` (or TorchRL's ``ValueOperator``,
+    which only sets its keys) around an ``nn.Module`` that reads one key and writes one,
+    both plain strings, with no method, extra arguments or hooks. A loss may then call
+    ``module`` directly: TensorDictModule's call costs a small network's update more than
+    the network itself (its output conversion alone, ``TensorDict.from_any``, searches
+    the import path for pandas on every call in tensordict 0.14). Hooks registered
+    later are for the caller to check (:func:`has_hooks`) before each direct call.
+    """
+    if type(network) not in (TensorDictModule, ValueOperator):
+        return None
+    in_keys, out_keys = list(network.in_keys), list(network.out_keys)
+    if not (len(in_keys) == 1 and len(out_keys) == 1 and isinstance(in_keys[0], str) and isinstance(out_keys[0], str)):
+        return None
+    if network.method is not None or network.method_kwargs or network._kwargs is not None or network._get_kwargs:
+        return None
+    if has_hooks(network) or not isinstance(network.module, nn.Module):
+        return None
+    return network.module, in_keys[0], out_keys[0]
+
+
+def has_hooks(network: nn.Module) -> bool:
+    """``network`` has forward hooks of its own, which only its ``__call__`` runs."""
+    return bool(network._forward_hooks or network._forward_pre_hooks)

@@ -7,14 +7,16 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModule, dispatch
+from tensordict.nn import dispatch
 from torch import nn
 from torchrl.envs.utils import step_mdp
 from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, is_plain_estimator, loss_output
+from torchrl_delight.objectives.common import (
+    DIAGNOSTIC_KEYS, GateSettings, group_reduce, has_hooks, is_plain_estimator, loss_output, plain_module,
+)
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 
@@ -138,7 +140,8 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
-        forward = self._forward_plain if self._plain_q is not None else self._forward_tensordict
+        plain = self._plain_q is not None and not any(has_hooks(m) for m in (self.value_network, *self.value_network.module))
+        forward = self._forward_plain if plain else self._forward_tensordict
         action_values, next_target, next_online = forward(tensordict)
         pick = _action_picker(tensordict.get(self.tensor_keys.action), self.action_space, action_values)
         chosen = pick(action_values)
@@ -291,19 +294,17 @@ def _action_picker(action: torch.Tensor, action_space: str, values_like: torch.T
 def _find_plain_q_network(value_network) -> tuple[nn.Module, str, tuple] | None:
     """The ``nn.Module`` inside a standard ``QValueActor``, its observation key and param prefix.
 
-    None where the network is anything else (several inputs, an action mask, a custom
-    head), which then goes through the TensorDict interface.
+    None where the network is anything else (several inputs, an action mask, a head that
+    is not a plain module, :func:`~torchrl_delight.objectives.common.plain_module`), which
+    then goes through the TensorDict interface.
     """
     if not isinstance(value_network, QValueActor) or len(value_network.module) != 2:
         return None
     head, qvalue = value_network.module
-    if not (
-        isinstance(head, TensorDictModule)
-        and isinstance(qvalue, QValueModule)
-        and len(head.in_keys) == 1
-        and list(head.out_keys) == [qvalue.in_keys[0]]
-        and qvalue.action_mask_key is None
-        and isinstance(head.module, nn.Module)
-    ):
+    plain = plain_module(head)
+    if plain is None or not isinstance(qvalue, QValueModule) or qvalue.action_mask_key is not None:
         return None
-    return head.module, head.in_keys[0], ("module", "0", "module")
+    module, in_key, out_key = plain
+    if out_key != qvalue.in_keys[0]:
+        return None
+    return module, in_key, ("module", "0", "module")

@@ -7,12 +7,14 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase, is_tensor_collection
-from tensordict.nn import CompositeDistribution, dispatch
+from tensordict.nn import CompositeDistribution, ProbabilisticTensorDictModule, ProbabilisticTensorDictSequential, dispatch
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features, distance_loss
 from torchrl.objectives.value import TD1Estimator
 
-from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce, is_plain_estimator, loss_output
+from torchrl_delight.objectives.common import (
+    DIAGNOSTIC_KEYS, GateSettings, group_reduce, has_hooks, is_plain_estimator, loss_output, plain_module,
+)
 from torchrl_delight.objectives.returns import td1_returns
 from torchrl_delight.gate import (
     broadcast_groups,
@@ -165,6 +167,9 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         self.surprisal_clip = surprisal_clip
         self.normalize_advantage = self._normalize_setting(normalize_advantage)
         self.surprisal_pairing, self.entropy_bonus = surprisal_pairing, entropy_bonus
+        # Networks that are one module on one tensor are called directly (same numbers, less overhead).
+        self._plain_critic = plain_module(self.critic_network) if self.critic_network is not None else None
+        self._plain_actor = _plain_actor(self.actor_network)
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -292,7 +297,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             if self.functional
             else contextlib.nullcontext()
         ):
-            value_with_graph = self.critic_network(tensordict.select(*self.critic_network.in_keys)).get(keys.value)
+            value_with_graph = self._state_values(tensordict, keys.value)
             value = value_with_graph.detach()
             with torch.no_grad():
                 next_value = self._bootstrap_values(tensordict.get("next"), done & ~terminated, value, time_dim)
@@ -317,10 +322,26 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             features = source.shape[time_dim + 1 :]
             spread = index.reshape(*index.shape, *(1,) * len(features)).expand(*index.shape, *features)
             gathered[key] = torch.gather(source, time_dim, spread)
-        states = TensorDict(gathered, batch_size=index.shape)
-        values = self.critic_network(states).get(self.value_estimator.tensor_keys.value)
+        values = self._state_values(TensorDict._new_unsafe(gathered, batch_size=index.shape), self.value_estimator.tensor_keys.value)
         spread = index.reshape(*index.shape, *(1,) * (values.ndim - index.ndim)).expand_as(values)
         return torch.zeros_like(like).scatter(time_dim, spread, values)
+
+    def _state_values(self, states: TensorDictBase, value_key) -> torch.Tensor:
+        """The critic's ``value_key`` output on ``states``, called directly where it is a plain module."""
+        plain = self._plain_critic
+        if plain is not None and plain[2] == value_key and not has_hooks(self.critic_network):
+            module, in_key, _ = plain
+            return module(states.get(in_key))
+        return self.critic_network(states.select(*self.critic_network.in_keys)).get(value_key)
+
+    def _policy(self, tensordict: TensorDictBase):
+        """The actor's distribution on ``tensordict``, whose parameters it writes there (as ``get_dist`` does)."""
+        plain = self._plain_actor
+        if plain is None or has_hooks(self.actor_network) or any(has_hooks(part) for part in self.actor_network.module):
+            return self.actor_network.get_dist(tensordict)
+        head, in_key, out_key, probabilistic = plain
+        tensordict.set(out_key, head(tensordict.get(in_key)))
+        return probabilistic.get_dist(tensordict)
 
     def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, mask: torch.Tensor | None) -> torch.Tensor:
         """A per-sample loss reduced as ``ReinforceLoss`` does, or per group with ``group_dims``."""
@@ -335,7 +356,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             if self.functional
             else contextlib.nullcontext()
         ):
-            dist = self.actor_network.get_dist(tensordict)
+            dist = self._policy(tensordict)
         if isinstance(dist, CompositeDistribution):
             action = tensordict
         else:
@@ -352,6 +373,21 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         if entropy is not None and is_tensor_collection(entropy):
             entropy = _sum_td_features(entropy)
         return log_prob, entropy
+
+
+def _plain_actor(actor) -> tuple | None:
+    """``(head, in_key, out_key, probabilistic)`` for an actor that is a plain module (see
+    :func:`~torchrl_delight.objectives.common.plain_module`) writing the parameters of one
+    distribution module, as ``ProbabilisticActor(TensorDictModule(net, ...), ...)`` is; else None."""
+    if not isinstance(actor, ProbabilisticTensorDictSequential) or actor.return_composite or len(actor.module) != 2:
+        return None
+    head, probabilistic = actor.module
+    plain = plain_module(head)
+    if plain is None or getattr(type(probabilistic), "get_dist", None) is not ProbabilisticTensorDictModule.get_dist:
+        return None
+    if list(probabilistic.in_keys) != [plain[2]]:
+        return None
+    return (*plain, probabilistic)
 
 
 def _per_sample_entropy(entropy: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
