@@ -1,10 +1,10 @@
 """The study's optimizer: Adam for a population's stacked parameters, each member its own Adam.
 
 Part of the application, not of the delight-gate library. Each step is one call of
-``torch.optim.adam.adam`` (the function ``torch.optim.Adam`` steps with; fused when
-``optim.fused``), without ``torch.optim.Optimizer``'s per-step bookkeeping (profiling
-wrapper, hooks, per-parameter state checks), which for these small networks cost
-more than the fused kernel itself (``python benchmarks/profile_steps.py``).
+torch's fused Adam kernel (``optim.fused``; else of ``torch.optim.adam.adam``'s
+single-tensor loop), without ``torch.optim.Optimizer``'s per-step bookkeeping (profiling
+wrapper, hooks, per-parameter state checks) and ``adam``'s own checks, which for these
+small networks cost more than the kernel itself (``python benchmarks/profile_steps.py``).
 """
 
 from __future__ import annotations
@@ -81,21 +81,34 @@ class MemberAdam:
         whole = len(members) == self.members and min(counts) == max(counts)
         for params, lr in self.groups:
             if whole:  # one slice: all of it
-                tensors = [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], counts[0]) for p in params]
+                after = torch.tensor(float(counts[0] + 1))
+                tensors = [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], after) for p in params]
             else:
+                after = {k: torch.tensor(float(counts[k] + 1)) for k in members}
                 tensors = [
-                    (p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], counts[k]) for p in params for k in members
+                    (p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after[k]) for p in params for k in members
                 ]
-            param, grad, exp_avg, exp_avg_sq, count = zip(*tensors)
-            # Adam reads the step count from a tensor and increments it; the counts are kept in self.counts.
-            steps = [torch.tensor(float(c)) for c in count]
-            _adam_module.adam(
-                list(param), list(grad), list(exp_avg), list(exp_avg_sq), [], steps,
-                foreach=False, fused=self.fused or None, amsgrad=False, beta1=self.betas[0], beta2=self.betas[1],
-                lr=lr * self.lr_scale, weight_decay=0.0, eps=self.eps, maximize=False,
-            )
+            self._adam(*(list(column) for column in zip(*tensors)), lr=lr * self.lr_scale)
         for k in members:
             counts[k] += 1
+
+    def _adam(self, params, grads, exp_avgs, exp_avg_sqs, steps, lr: float) -> None:
+        """Adam's update of ``params`` given the step counts after it (tensors, read, not incremented).
+
+        Fused: torch's fused kernel itself, which is what ``torch.optim.adam.adam(fused=True)``
+        calls after checks and grouping by device that cost these small networks four
+        times the kernel. Otherwise torch's single-tensor loop, given the counts before.
+        """
+        if self.fused:
+            torch._fused_adam_(
+                params, grads, exp_avgs, exp_avg_sqs, [], steps, lr=lr, beta1=self.betas[0], beta2=self.betas[1],
+                weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False,
+            )
+            return
+        _adam_module.adam(
+            params, grads, exp_avgs, exp_avg_sqs, [], [step - 1 for step in steps], foreach=False, fused=None,
+            amsgrad=False, beta1=self.betas[0], beta2=self.betas[1], lr=lr, weight_decay=0.0, eps=self.eps, maximize=False,
+        )
 
     def member_state(self, k: int) -> dict:
         """Member k's moments and step count, as tensors (checkpointed with its run)."""
