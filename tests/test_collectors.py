@@ -233,6 +233,23 @@ def test_transition_buffer_samples_torchrl_layout_and_wraps_around():
     assert torch.equal(copy.sample(8, [False, True])["observation"][1], buffer.sample(8, [True, False])["observation"][0])
 
 
+def test_adding_several_members_steps_at_once_equals_adding_them_one_by_one():
+    rng = np.random.default_rng(0)
+    one_by_one, at_once = TransitionBuffer(5, 3, [0, 1, 2]), TransitionBuffer(5, 3, [0, 1, 2])
+    for step in range(8):  # past the capacity: both wrap around
+        members = np.array([0, 2]) if step % 3 else np.array([0, 1, 2])
+        n = len(members)
+        obs, next_obs = rng.standard_normal((n, 3), np.float32), rng.standard_normal((n, 3), np.float32)
+        actions, rewards = rng.integers(0, 2, n), rng.standard_normal(n)
+        terminated, truncated = rng.random(n) < 0.3, rng.random(n) < 0.3
+        at_once.add_steps(members, obs, actions, rewards, next_obs, terminated, truncated)
+        for j, k in enumerate(members.tolist()):
+            one_by_one.add(k, obs[j], actions[j], rewards[j], next_obs[j], bool(terminated[j]), bool(truncated[j]))
+    for key in at_once._arrays:
+        np.testing.assert_array_equal(at_once._arrays[key], one_by_one._arrays[key], err_msg=str(key))
+    assert [at_once.size(k) for k in range(3)] == [one_by_one.size(k) for k in range(3)] == [5, 3, 5]
+
+
 def test_reward_shaping_function_and_transform_agree():
     x, v = torch.tensor([-0.5, 0.3, 0.5]), torch.tensor([0.01, -0.02, 0.0])
     observation = torch.stack([x, v], -1)

@@ -270,3 +270,18 @@ def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
     assert list(out_without.keys()) == without.out_keys == ["loss"]
     without.diagnostics = True  # switched per call, as a training loop that logs some updates does
     assert set(without(batch.clone()).keys()) == set(out_with.keys())
+
+
+def test_a_hook_registered_later_sends_the_calls_through_tensordict_with_the_same_loss():
+    direct = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=True)
+    perturb_target(direct)
+    hooked = copy.deepcopy(direct)
+    calls = []
+    hooked.value_network.module[0].register_forward_hook(lambda *args: calls.append(1))
+    batch = transitions(batch=16, one_hot=False)
+    out_direct, out_hooked = direct(batch.clone()), hooked(batch.clone())
+    assert len(calls) == 3  # Q(s), Q(s') and the target's Q(s'), each through the hooked module
+    torch.testing.assert_close(out_direct["loss"], out_hooked["loss"])
+    params = [list(loss.value_network_params.values(True, True)) for loss in (direct, hooked)]
+    for a, b in zip(torch.autograd.grad(out_direct["loss"], params[0]), torch.autograd.grad(out_hooked["loss"], params[1])):
+        torch.testing.assert_close(a, b)

@@ -136,27 +136,26 @@ class DelightDQNLoss(GateSettings, DQNLoss):
                 f"action_space must be categorical or one-hot for DelightDQNLoss, got {self.action_space!r}"
             )
         self._plain_q = _find_plain_q_network(self.value_network)
+        # A hook registered on any of these later sends the calls through TensorDict again.
+        self._plain_q_parts = (self.value_network, *self.value_network.module) if self._plain_q is not None else ()
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
-        plain = self._plain_q is not None and not any(has_hooks(m) for m in (self.value_network, *self.value_network.module))
-        forward = self._forward_plain if plain else self._forward_tensordict
-        action_values, next_target, next_online = forward(tensordict)
+        direct = self._plain_q is not None and not any(has_hooks(part) for part in self._plain_q_parts)
+        action_values = self._online_values(tensordict) if direct else self._online_values_tensordict(tensordict)
         pick = _action_picker(tensordict.get(self.tensor_keys.action), self.action_space, action_values)
         chosen = pick(action_values)
+        # Everything but Q(s, a) is a target or a weight: one no-grad block computes them all.
         with torch.no_grad():
+            next_target, next_online = self._next_values(tensordict) if direct else self._next_values_tensordict(tensordict)
             if self.double_dqn:
                 next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True))
             else:
                 next_value = next_target.max(-1, keepdim=True).values
             target = self._td_target(tensordict, next_value).squeeze(-1)
-        delta = chosen - target
-        per_sample = td_loss(delta, self.loss_function)
-
-        with torch.no_grad():
-            td_error = delta.detach()
-            squared = per_sample.detach() if self.loss_function == "l2" else td_error.square()
+            td_error = chosen.detach() - target
+            squared = td_error.square()
             tensordict.set(self.tensor_keys.priority, squared.unsqueeze(-1))
             log_softmax = torch.log_softmax(action_values, dim=-1)
             ell = surprisal(pick(log_softmax))
@@ -171,6 +170,7 @@ class DelightDQNLoss(GateSettings, DQNLoss):
                 out = gate_diagnostics(
                     weight, chi, ell, mask, self.group_dims, entropy=entropy, td_error_abs_mean=td_error_abs
                 )
+        per_sample = td_loss(chosen - target, self.loss_function)
 
         importance = None
         if self.use_prioritized_weights in (True, "auto"):
@@ -205,16 +205,20 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             tensordict, target_params=self.target_value_network_params, next_value=next_value
         )
 
-    def _forward_plain(self, tensordict):
+    def _online_values(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """``Q(s, .)`` with its graph, from the Q-network's module called directly."""
         module, in_key, _ = self._plain_q
-        action_values = module(tensordict.get(in_key))
+        return module(tensordict.get(in_key))
+
+    def _next_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``(Q_target(s', .), Q(s', .))`` (the first is the online network's without ``delay_value``; the
+        second is None where neither double DQN nor it needs it), called directly; under no-grad."""
+        module, in_key, _ = self._plain_q
         next_obs = tensordict.get(("next", in_key))
-        with torch.no_grad():
-            next_online = module(next_obs) if self.double_dqn or not self.delay_value else None
-            if not self.delay_value:
-                return action_values, next_online, next_online
-            next_target = self._target_module()(next_obs)
-        return action_values, next_target, next_online
+        next_online = module(next_obs) if self.double_dqn or not self.delay_value else None
+        if not self.delay_value:
+            return next_online, next_online
+        return self._target_module()(next_obs), next_online
 
     def _target_module(self) -> nn.Module:
         """A copy of the Q-network whose weights *are* the target parameters.
@@ -255,20 +259,23 @@ class DelightDQNLoss(GateSettings, DQNLoss):
         if self._plain_q is not None:
             self.value_network_params.to_module(self.value_network)
 
-    def _forward_tensordict(self, tensordict):
-        action_value_key = self.tensor_keys.action_value
+    def _online_values_tensordict(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """``Q(s, .)`` with its graph, through the Q-network's TensorDict interface."""
         current = tensordict.select(*self.value_network.in_keys, strict=False).copy()
         with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
-            action_values = self.value_network(current).get(action_value_key)
+            return self.value_network(current).get(self.tensor_keys.action_value)
+
+    def _next_values_tensordict(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`_next_values` through the Q-network's TensorDict interface, under no-grad."""
+        action_value_key = self.tensor_keys.action_value
         following = step_mdp(tensordict.select("next", strict=False), keep_other=False)
-        with torch.no_grad():
-            with self.value_network_params.data.to_module(self.value_network, preserve_module_state=False):
-                next_online = self.value_network(following.copy()).get(action_value_key)
-            if not self.delay_value:
-                return action_values, next_online, next_online
-            with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
-                next_target = self.value_network(following.copy()).get(action_value_key)
-        return action_values, next_target, next_online
+        with self.value_network_params.data.to_module(self.value_network, preserve_module_state=False):
+            next_online = self.value_network(following.copy()).get(action_value_key)
+        if not self.delay_value:
+            return next_online, next_online
+        with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
+            next_target = self.value_network(following.copy()).get(action_value_key)
+        return next_target, next_online
 
 
 def td_loss(delta: torch.Tensor, loss_function: str) -> torch.Tensor:

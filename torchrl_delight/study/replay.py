@@ -72,18 +72,19 @@ class TransitionBuffer:
         # Tensor views of the same memory: writes go through numpy, sampling through torch.
         self._flat = {key: torch.from_numpy(a).view(-1, *a.shape[2:]) for key, a in self._arrays.items()}
         self._generators = [torch.Generator().manual_seed(int(seed) + REPLAY_SEED_OFFSET) for seed in seeds]
-        self._cursor = [0] * self.members
-        self._size = [0] * self.members
+        self._cursor = np.zeros(self.members, dtype=np.int64)
+        self._size = np.zeros(self.members, dtype=np.int64)
 
     def __len__(self) -> int:
         """Member 0's transitions (a solo run's)."""
-        return self._size[0]
+        return int(self._size[0])
 
     def size(self, k: int) -> int:
-        return self._size[k]
+        return int(self._size[k])
 
     def add(self, k: int, obs, action, reward, next_obs, terminated, truncated) -> None:
-        i = self._cursor[k]
+        """One transition of member k."""
+        i = int(self._cursor[k])
         arrays = self._arrays
         arrays[("observation",)][k, i] = obs
         arrays[("action",)][k, i] = action
@@ -93,7 +94,29 @@ class TransitionBuffer:
         arrays[("next", "terminated")][k, i] = terminated
         arrays[("next", "truncated")][k, i] = truncated
         self._cursor[k] = (i + 1) % self.capacity
-        self._size[k] = min(self._size[k] + 1, self.capacity)
+        self._size[k] = min(int(self._size[k]) + 1, self.capacity)
+
+    def add_steps(self, members: np.ndarray, obs, action, reward, next_obs, terminated, truncated) -> None:
+        """One transition for each of ``members`` (distinct indices): rows of the other arguments, in that order.
+
+        One write per field for all of them (for a single member, :meth:`add`'s scalar
+        writes, which cost a third of the array writes' overhead).
+        """
+        if len(members) == 1:
+            self.add(int(members[0]), obs[0], action[0], reward[0], next_obs[0], bool(terminated[0]), bool(truncated[0]))
+            return
+        rows = self._cursor[members]
+        arrays = self._arrays
+        terminated, truncated = np.asarray(terminated), np.asarray(truncated)
+        arrays[("observation",)][members, rows] = obs
+        arrays[("action",)][members, rows] = action
+        arrays[("next", "observation")][members, rows] = next_obs
+        arrays[("next", "reward")][members, rows, 0] = reward
+        arrays[("next", "done")][members, rows, 0] = terminated | truncated
+        arrays[("next", "terminated")][members, rows, 0] = terminated
+        arrays[("next", "truncated")][members, rows, 0] = truncated
+        self._cursor[members] = (rows + 1) % self.capacity
+        self._size[members] = np.minimum(self._size[members] + 1, self.capacity)
 
     def extend(self, batch: TensorDictBase, k: int = 0) -> None:
         """Add a TorchRL batch of transitions (e.g. from a ``Collector``) to member k's buffer."""
@@ -113,7 +136,7 @@ class TransitionBuffer:
         rows = []
         for k in range(self.members):
             if learning is None or learning[k]:
-                rows.append(torch.randint(self._size[k], (batch_size,), generator=self._generators[k]) + k * self.capacity)
+                rows.append(torch.randint(int(self._size[k]), (batch_size,), generator=self._generators[k]) + k * self.capacity)
             else:
                 rows.append(torch.full((batch_size,), k * self.capacity))
         index = torch.cat(rows) if self.members > 1 else rows[0]
@@ -127,10 +150,10 @@ class TransitionBuffer:
 
     def member_state(self, k: int) -> dict:
         """Member k's stored transitions as tensors (a checkpoint is loaded weights-only), cursor, size, stream."""
-        size = self._size[k]
+        size = int(self._size[k])
         return {
             "arrays": {"/".join(key): torch.from_numpy(a[k, :size].copy()) for key, a in self._arrays.items()},
-            "cursor": self._cursor[k], "size": size, "generator": self._generators[k].get_state(),
+            "cursor": int(self._cursor[k]), "size": size, "generator": self._generators[k].get_state(),
         }
 
     def load_member_state(self, k: int, state: dict) -> None:
@@ -192,6 +215,11 @@ class PrioritizedTransitionBuffer:
                 batch_size=[],
             )
         )
+
+    def add_steps(self, members: np.ndarray, obs, action, reward, next_obs, terminated, truncated) -> None:
+        """:meth:`add` for its one member (``members`` is ``[0]``), rows as :class:`TransitionBuffer` takes them."""
+        for j, k in enumerate(np.asarray(members).tolist()):
+            self.add(k, obs[j], action[j], reward[j], next_obs[j], terminated[j], truncated[j])
 
     def extend(self, batch: TensorDictBase) -> None:
         self._buffer.extend(batch.select(*[k for k in transition_layout(1)], strict=False))

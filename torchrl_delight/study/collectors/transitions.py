@@ -92,7 +92,8 @@ class FastTransitionRunner:
         self._seeds = [int(seed) for seed in seeds]
         self._episodes_started = [0] * len(seeds)
         self._in_episode = [False] * len(seeds)
-        self._returns = [[0.0, 0.0, 0] for _ in seeds]  # true return, shaped return, length so far
+        self._returns = np.zeros((len(seeds), 2))  # true and shaped return of the episode so far
+        self._lengths = np.zeros(len(seeds), dtype=np.int64)
         self._obs = np.zeros((len(seeds), self.envs.observation_size), dtype=np.float32)
 
     @property
@@ -106,27 +107,24 @@ class FastTransitionRunner:
                 self._obs[k] = self.envs.reset(k, seed=self._seeds[k] if started == 0 else None)
                 self._episodes_started[k] += 1
                 self._in_episode[k] = True
-                self._returns[k] = [0.0, 0.0, 0]
+                self._returns[k], self._lengths[k] = 0.0, 0
         actions = policy(self._obs, active)
-        stepping = [k for k, on in enumerate(active) if on]
-        next_obs, rewards, terminated, truncated = self.envs.step(
-            np.array(stepping, dtype=np.int64), np.array([actions[k] for k in stepping], dtype=np.int64)
-        )
-        shaping = self.reward_shaping
+        stepping = np.flatnonzero(active)
+        chosen = np.array([actions[k] for k in stepping.tolist()], dtype=np.int64)
+        next_obs, rewards, terminated, truncated = self.envs.step(stepping, chosen)
+        learned = shaped_reward(self.reward_shaping, rewards, next_obs, terminated)
+        # Every stepping member's transition at once: one write per field.
+        replay.add_steps(stepping, self._obs[stepping], chosen, learned, next_obs, terminated, truncated)
+        self._returns[stepping, 0] += rewards
+        self._returns[stepping, 1] += learned
+        self._lengths[stepping] += 1
+        done = terminated | truncated
+        going = ~done
+        self._obs[stepping[going]] = next_obs[going]
         ended: list[EpisodeStats | None] = [None] * self.members
-        for j, k in enumerate(stepping):
-            reward, done_now = float(rewards[j]), bool(terminated[j] or truncated[j])
-            learned = reward if shaping == "none" else float(shaped_reward(shaping, reward, next_obs[j], terminated[j]))
-            replay.add(k, self._obs[k], actions[k], learned, next_obs[j], bool(terminated[j]), bool(truncated[j]))
-            sums = self._returns[k]
-            sums[0] += reward
-            sums[1] += learned
-            sums[2] += 1
-            if done_now:
-                ended[k] = EpisodeStats(*sums)
-                self._in_episode[k] = False
-            else:
-                self._obs[k] = next_obs[j]
+        for k in stepping[done].tolist():
+            ended[k] = EpisodeStats(float(self._returns[k, 0]), float(self._returns[k, 1]), int(self._lengths[k]))
+            self._in_episode[k] = False
         return ended
 
     def member_state(self, k: int) -> dict:
