@@ -55,7 +55,7 @@ def instrument() -> None:
     timed(slots.CartPoleSlots, "step", "env.step (CartPole slots, NumPy dynamics)")
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
-    timed(replay.TransitionBuffer, "add", "replay add")
+    timed(replay.TransitionBuffer, "add_steps", "replay add")
     timed(replay.TransitionBuffer, "sample", "replay sample (TensorDict batch)")
     timed(reinforce.DelightReinforceLoss, "forward", "loss forward")
     timed(dqn.DelightDQNLoss, "forward", "loss forward")
@@ -67,16 +67,16 @@ def instrument() -> None:
 
     def collect(self, *args, **kwargs):
         if not getattr(self, "_timed", False):
-            forward = self.logits
+            forward = self.policy
 
             def timed_forward(*args, **kwargs):
                 start = time.perf_counter()
                 try:
                     return forward(*args, **kwargs)
                 finally:
-                    SPENT["policy forward (logits)"] += time.perf_counter() - start
+                    SPENT["policy forward (logits, NumPy)"] += time.perf_counter() - start
 
-            self.logits, self._timed = timed_forward, True
+            self.policy, self._timed = timed_forward, True
         return original(self, *args, **kwargs)
 
     collectors.FastEpisodeCollector.collect = collect

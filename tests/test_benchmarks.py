@@ -53,3 +53,18 @@ def test_cartpole_slots_benchmark_times_each_way_for_each_size(monkeypatch, caps
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and line[2].isdigit()]
     assert [int(row.split("|")[1]) for row in rows] == [1, 2, 4, 8, 16] * 2  # CartPole, then Acrobot
     assert all(float(cell) > 0 for row in rows for cell in row.strip("| ").split("|")[1:])
+
+
+def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
+    # In its own process: the script wraps library functions for good.
+    import subprocess
+    import sys
+
+    command = [sys.executable, str(ROOT / "benchmarks" / "profile_steps.py"), "--episodes", "4", "--dqn-episodes", "12"]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert result.returncode == 0, result.stderr
+    pg, dqn = result.stdout.split("method=delight_dqn")
+    for label in ("policy forward (logits, NumPy)", "loss forward", "backward", "Adam step"):
+        assert label in pg
+    for label in ("acting (Q forward, epsilon-greedy)", "replay add"):
+        assert label in dqn
