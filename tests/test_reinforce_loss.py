@@ -5,11 +5,11 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
-from torchrl.modules import ProbabilisticActor, TanhNormal
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives import ValueEstimators
 
-from helpers import N_ACT, critic, discrete_actor, params_of, transitions, with_advantage
+from helpers import N_ACT, N_OBS, critic, discrete_actor, params_of, transitions, with_advantage
 from torchrl_delight import DelightReinforceLoss
 
 
@@ -85,6 +85,23 @@ def test_networks_called_directly_give_what_their_tensordict_calls_give(function
         (out["loss_actor"] + out["loss_value"]).backward()
     for p_direct, p_other in zip(direct.parameters(), through_tensordict.parameters()):
         torch.testing.assert_close(p_direct.grad, p_other.grad)
+
+
+def test_a_critic_reading_a_nested_key_gives_reinforce_losses_on_the_direct_td1_path():
+    # The batch's last step bootstraps from V(s'), which the loss gathers under the critic's nested in_key.
+    net = nn.Sequential(nn.Linear(N_OBS, 16), nn.Tanh(), nn.Linear(16, 1))
+    value = ValueOperator(net, in_keys=[("agent", "observation")])
+    actor = discrete_actor()
+    vanilla = ReinforceLoss(copy.deepcopy(actor), copy.deepcopy(value), functional=False)
+    gated = DelightReinforceLoss(actor, value, gate="none", functional=False)
+    for loss in (gated, vanilla):
+        loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
+    batch = transitions(batch=12, terminal_every=5)  # the last step is not terminal
+    batch.set(("agent", "observation"), batch["observation"] * 2)
+    batch.set(("next", "agent", "observation"), batch["next", "observation"] * 2)
+    out_gated, out_vanilla = gated(batch.clone()), vanilla(batch.clone())
+    for key in ("loss_actor", "loss_value"):
+        torch.testing.assert_close(out_gated[key], out_vanilla[key])
 
 
 def test_actor_gradient_matches_closed_form_with_detached_gate():

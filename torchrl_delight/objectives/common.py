@@ -315,6 +315,6 @@ def plain_module(network) -> tuple[nn.Module, str, str] | None:
     return network.module, in_keys[0], out_keys[0]
 
 
-def has_hooks(network: nn.Module) -> bool:
-    """``network`` has forward hooks of its own, which only its ``__call__`` runs."""
-    return bool(network._forward_hooks or network._forward_pre_hooks)
+def has_hooks(*networks: nn.Module) -> bool:
+    """Any of ``networks`` has forward hooks of its own, which only its ``__call__`` runs."""
+    return any(network._forward_hooks or network._forward_pre_hooks for network in networks)

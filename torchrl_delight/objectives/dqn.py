@@ -142,7 +142,7 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
-        direct = self._plain_q is not None and not any(has_hooks(part) for part in self._plain_q_parts)
+        direct = self._plain_q is not None and not has_hooks(*self._plain_q_parts)
         action_values = self._online_values(tensordict) if direct else self._online_values_tensordict(tensordict)
         pick = _action_picker(tensordict.get(self.tensor_keys.action), self.action_space, action_values)
         chosen = pick(action_values)

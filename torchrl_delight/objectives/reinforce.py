@@ -322,7 +322,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             features = source.shape[time_dim + 1 :]
             spread = index.reshape(*index.shape, *(1,) * len(features)).expand(*index.shape, *features)
             gathered[key] = torch.gather(source, time_dim, spread)
-        values = self._state_values(TensorDict._new_unsafe(gathered, batch_size=index.shape), self.value_estimator.tensor_keys.value)
+        # The checked constructor: the critic's in_keys may be nested (TensorDict._new_unsafe would not nest them).
+        values = self._state_values(TensorDict(gathered, batch_size=index.shape), self.value_estimator.tensor_keys.value)
         spread = index.reshape(*index.shape, *(1,) * (values.ndim - index.ndim)).expand_as(values)
         return torch.zeros_like(like).scatter(time_dim, spread, values)
 
@@ -337,7 +338,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     def _policy(self, tensordict: TensorDictBase):
         """The actor's distribution on ``tensordict``, whose parameters it writes there (as ``get_dist`` does)."""
         plain = self._plain_actor
-        if plain is None or has_hooks(self.actor_network) or any(has_hooks(part) for part in self.actor_network.module):
+        if plain is None or has_hooks(self.actor_network, *self.actor_network.module):
             return self.actor_network.get_dist(tensordict)
         head, in_key, out_key, probabilistic = plain
         tensordict.set(out_key, head(tensordict.get(in_key)))
