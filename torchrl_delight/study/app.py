@@ -85,29 +85,32 @@ def _train_todo(cfgs, run_dirs, actions, todo, summaries) -> None:
         with open_dict(cfgs[i]):
             cfgs[i].resume = actions[i] == "resume"
     if todo:
-        from torchrl_delight.study.trainers.runtime import return_large_blocks_to_the_os
+        from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo, return_large_blocks_to_the_os
 
         return_large_blocks_to_the_os()
         members = [cfgs[i] for i in todo]
         dirs = [run_dirs[i] for i in todo]
-        boards = [make_tensorboard(cfg, run_dir) for cfg, run_dir in zip(members, dirs)]
-        for i, summary in zip(todo, _train(members, dirs, boards)):
+        with deferred_torch_dynamo():  # the trainers import TensorDict and TorchRL; nothing here compiles
+            boards = [make_tensorboard(cfg, run_dir) for cfg, run_dir in zip(members, dirs)]
+            train = _trainer(members[0].method.family)
+        for i, summary in zip(todo, train(members, dirs, boards)):
             summaries[i] = summary
             _report(summary, run_dirs[i])
 
 
-def _train(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards: list) -> list[dict]:
-    if cfgs[0].method.family == "pg":
+def _trainer(family: str):
+    """The training loop of a method family: ``train(cfgs, run_dirs, tensorboards) -> summaries``."""
+    if family == "pg":
         from torchrl_delight.study.trainers.pg import train_pg
 
-        return train_pg(cfgs, run_dirs, tensorboards)
-    if cfgs[0].method.family == "ppo":
+        return train_pg
+    if family == "ppo":
         from torchrl_delight.study.trainers.ppo import train_ppo
 
-        return train_ppo(cfgs, run_dirs, tensorboards)
+        return train_ppo
     from torchrl_delight.study.trainers.dqn import train_dqn
 
-    return train_dqn(cfgs, run_dirs, tensorboards)
+    return train_dqn
 
 
 def _report(summary: dict, run_dir: Path) -> None:

@@ -1,11 +1,14 @@
-"""Process-wide settings of a training run: threads, seeds, garbage collection."""
+"""Process-wide settings of a training run: threads, seeds, garbage collection, what its start-up imports."""
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
 import gc
+import importlib
 import random
+import sys
+import types
 
 import numpy as np
 import torch
@@ -54,3 +57,67 @@ def return_large_blocks_to_the_os(threshold: int = 4 << 20) -> bool:
         return bool(ctypes.CDLL("libc.so.6").mallopt(_M_MMAP_THRESHOLD, int(threshold)))
     except (OSError, AttributeError):
         return False
+
+
+# What TensorDict and TorchRL decorate their functions with while they are imported;
+# each marks a function for torch.compile and changes nothing in eager execution.
+_COMPILE_MARKERS = ("assume_constant_result", "allow_in_graph", "disable")
+
+
+class _DeferredDynamo(types.ModuleType):
+    """Stands in for ``torch._dynamo`` while TensorDict and TorchRL are imported (see :func:`deferred_torch_dynamo`).
+
+    The compile markers pass functions through unchanged; any other attribute imports
+    the real module and is read from it, so code holding this object still works.
+    """
+
+    marking = True
+
+    def __getattr__(self, name: str):
+        if self.marking and name in _COMPILE_MARKERS:
+            return _unmarked
+        if self.marking and name == "__path__":  # the import system, importing a submodule
+            raise ImportError("torch._dynamo's submodules cannot be imported inside deferred_torch_dynamo()")
+        return getattr(_real_dynamo(self), name)
+
+
+def _unmarked(fn=None, *args, **kwargs):
+    """A compile marker's eager meaning: the function itself (``@marker`` and ``@marker(...)`` alike)."""
+    return (lambda function: function) if fn is None else fn
+
+
+def _real_dynamo(stand_in: _DeferredDynamo | None = None):
+    if stand_in is not None and sys.modules.get("torch._dynamo") is stand_in:
+        del sys.modules["torch._dynamo"]
+        if torch.__dict__.get("_dynamo") is stand_in:
+            del torch._dynamo
+    return importlib.import_module("torch._dynamo")
+
+
+@contextlib.contextmanager
+def deferred_torch_dynamo():
+    """Import TensorDict and TorchRL inside this block without importing ``torch._dynamo``.
+
+    Both mark functions for ``torch.compile`` when they are defined, and that imports
+    torch's compiler stack: 1.3-1.6 s of a run's start-up here, more than the rest of
+    TensorDict and TorchRL together, for a training run that never compiles. Inside
+    the block the markers leave functions as they are, which is what they do in eager
+    execution; the real ``torch._dynamo`` is imported if anything reads more of it,
+    and on first use after the block. (Functions defined here carry no compile marks: a
+    process that means to ``torch.compile`` them should import them outside the block.)
+    Does nothing where ``torch._dynamo`` is already imported.
+    """
+    if "torch._dynamo" in sys.modules:
+        yield
+        return
+    stand_in = _DeferredDynamo("torch._dynamo")
+    sys.modules["torch._dynamo"] = stand_in
+    torch._dynamo = stand_in
+    try:
+        yield
+    finally:
+        stand_in.marking = False
+        if sys.modules.get("torch._dynamo") is stand_in:
+            del sys.modules["torch._dynamo"]
+        if torch.__dict__.get("_dynamo") is stand_in:
+            del torch._dynamo

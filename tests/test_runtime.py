@@ -1,0 +1,87 @@
+"""The training run's process settings: the deferred torch._dynamo import of its start-up."""
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_fresh(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a new interpreter (this one has imported torch._dynamo long ago)."""
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+
+def test_the_trainers_import_without_torch_dynamo_and_torch_compile_works_after():
+    result = run_fresh("""
+        import sys, types
+        import torch
+        from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo
+        with deferred_torch_dynamo():
+            from torchrl_delight.study.trainers import dqn, pg, ppo
+        assert "torch._dynamo" not in sys.modules, "the real torch._dynamo was imported"
+        assert "_dynamo" not in torch.__dict__
+        # After the block the real module is imported on first use, and compiling works.
+        assert torch._dynamo.config.inline_inbuilt_nn_modules is not None
+        assert type(sys.modules["torch._dynamo"]) is types.ModuleType
+        double = torch.compile(lambda x: x * 2, backend="eager")
+        assert double(torch.ones(2)).tolist() == [2.0, 2.0]
+        print("ok")
+    """)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+def test_inside_the_block_the_stand_in_passes_functions_through_and_reads_the_rest_from_the_real_module():
+    result = run_fresh("""
+        import sys
+        import torch
+        from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo
+
+        def f(x):
+            return x + 1
+
+        with deferred_torch_dynamo():
+            assert torch._dynamo.disable(f) is f and torch._dynamo.disable(recursive=False)(f) is f
+            assert torch.compiler.assume_constant_result(f) is f
+            assert type(sys.modules["torch._dynamo"]).__name__ == "_DeferredDynamo"  # the real one is not imported yet
+            assert torch._dynamo.is_compiling() is False  # anything else: the real module's
+            assert sys.modules["torch._dynamo"].disable(f) is not f  # ... which is now imported
+        print("ok")
+    """)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "ok"
+
+
+def test_a_submodule_import_inside_the_block_is_refused_in_one_line():
+    result = run_fresh("""
+        from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo
+        with deferred_torch_dynamo():
+            import torch._dynamo.config
+    """)
+    assert result.returncode != 0
+    assert "ImportError: torch._dynamo's submodules cannot be imported inside deferred_torch_dynamo()" in result.stderr
+
+
+def test_the_block_does_nothing_where_torch_dynamo_is_already_imported():
+    import torch
+    import torch._dynamo
+
+    from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo
+
+    real = sys.modules["torch._dynamo"]
+    with deferred_torch_dynamo():
+        assert sys.modules["torch._dynamo"] is real and torch._dynamo is real
+    assert sys.modules["torch._dynamo"] is real
+
+
+def test_a_training_run_never_imports_torch_dynamo(tmp_path):
+    command = [sys.executable, "-X", "importtime", str(ROOT / "train.py"), "method=delight_dqn", "episodes=3",
+               "progress=false", f"hydra.run.dir={tmp_path}"]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "summary.json").exists()
+    imported = {line.rsplit("|", 1)[-1].strip() for line in result.stderr.splitlines() if line.startswith("import time:")}
+    assert {"tensordict", "torchrl"} <= imported
+    assert "torch._dynamo" not in imported
