@@ -68,3 +68,13 @@ def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
         assert label in pg
     for label in ("acting (Q forward, epsilon-greedy)", "replay add"):
         assert label in dqn
+
+
+def test_startup_benchmark_times_each_command(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import startup
+
+    medians = startup.main(["--repeats", "1"])
+    assert set(medians) == {"train.py, 1 DQN episode", "plain_dqn.py, 1 episode", "import torch"}
+    assert all(value > 0 for value in medians.values())
+    assert "| train.py, 1 DQN episode |" in capsys.readouterr().out

@@ -272,6 +272,35 @@ def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
     assert set(without(batch.clone()).keys()) == set(out_with.keys())
 
 
+@pytest.mark.parametrize("hook", ["forward on the inner network", "full backward on the inner network", "global forward"])
+def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_directly(hook):
+    # The direct route calls the network's forward, skipping nn.Module.__call__, only while
+    # no hook of any kind (the network's own, global ones) would have run.
+    loss = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=True)
+    perturb_target(loss)
+    reference = copy.deepcopy(loss)
+    inner = loss.value_network.module[0].module
+    calls = []
+    if hook == "forward on the inner network":
+        handle = inner.register_forward_hook(lambda module, *args: calls.append(module))
+    elif hook == "full backward on the inner network":
+        handle = inner.register_full_backward_hook(lambda module, *args: calls.append(module))
+    else:
+        handle = torch.nn.modules.module.register_module_forward_hook(lambda module, *args: calls.append(module))
+    try:
+        batch = transitions(batch=16, one_hot=False)
+        out = loss(batch.clone())
+        out["loss"].backward()
+    finally:
+        handle.remove()
+    assert any(module is inner for module in calls)
+    out_reference = reference(batch.clone())
+    out_reference["loss"].backward()
+    torch.testing.assert_close(out["loss"], out_reference["loss"])
+    for a, b in zip(loss.parameters(), reference.parameters()):
+        torch.testing.assert_close(a.grad, b.grad)
+
+
 def test_a_hook_registered_later_sends_the_calls_through_tensordict_with_the_same_loss():
     direct = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=True)
     perturb_target(direct)

@@ -111,6 +111,20 @@ def test_a_per_group_threshold_works_with_a_number_eta_and_shapes_are_checked():
         make_loss(eta=torch.tensor([1.0, 2.0]), group_dims=1)(batch.clone())
 
 
+def test_a_tensor_threshold_changed_in_place_after_a_call_gates_the_next_call():
+    # A tensor of zeros is applied as 0 (no subtraction); a change in place must be seen.
+    batch = padded([member_episode(n, seed) for seed, n in enumerate(LENGTHS)])
+    loss = make_loss(eta=torch.ones(3), threshold=torch.zeros(3), group_dims=1)
+    changed = make_loss(eta=torch.ones(3), threshold=torch.tensor([0.0, 2.0, 0.0]), group_dims=1)
+    untouched = make_loss(eta=torch.ones(3), threshold=torch.zeros(3), group_dims=1)
+    before = loss(batch.clone())["gate_mean"]
+    torch.testing.assert_close(before, untouched(batch.clone())["gate_mean"])
+    loss.threshold[1] = 2.0
+    after = loss(batch.clone())["gate_mean"]
+    torch.testing.assert_close(after, changed(batch.clone())["gate_mean"])
+    assert after[1] < before[1] and torch.equal(after[[0, 2]], before[[0, 2]])
+
+
 def test_groups_may_differ_in_gate_kind_and_advantage_standardisation():
     episodes = [member_episode(n, seed) for seed, n in enumerate(LENGTHS)]
     kinds, flags = ["sigmoid", "none", "hard"], [True, False, True]

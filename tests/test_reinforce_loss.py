@@ -87,6 +87,29 @@ def test_networks_called_directly_give_what_their_tensordict_calls_give(function
         torch.testing.assert_close(p_direct.grad, p_other.grad)
 
 
+@pytest.mark.parametrize("hook", ["forward on the inner networks", "global forward"])
+def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_directly(hook):
+    loss = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7)
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
+    reference = copy.deepcopy(loss)
+    inner = [loss.actor_network.module[0].module, loss.critic_network.module]
+    seen = []
+    if hook == "global forward":
+        handles = [torch.nn.modules.module.register_module_forward_hook(lambda module, *args: seen.append(module))]
+    else:
+        handles = [network.register_forward_hook(lambda module, *args: seen.append(module)) for network in inner]
+    try:
+        batch = transitions(batch=12)
+        out = loss(batch.clone())
+    finally:
+        for handle in handles:
+            handle.remove()
+    assert all(any(module is network for module in seen) for network in inner)
+    out_reference = reference(batch.clone())
+    for key in out.keys():
+        torch.testing.assert_close(out[key], out_reference[key])
+
+
 def test_a_critic_reading_a_nested_key_gives_reinforce_losses_on_the_direct_td1_path():
     # The batch's last step bootstraps from V(s'), which the loss gathers under the critic's nested in_key.
     net = nn.Sequential(nn.Linear(N_OBS, 16), nn.Tanh(), nn.Linear(16, 1))

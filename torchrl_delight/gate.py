@@ -85,7 +85,7 @@ def apply_gate(chi: torch.Tensor, eta, kind: str, threshold) -> torch.Tensor:
         return (chi > threshold).to(chi.dtype)
     if isinstance(eta, torch.Tensor):
         eta = broadcast_groups(eta, chi)
-    elif not isinstance(threshold, torch.Tensor) and not threshold:
+    if not isinstance(threshold, torch.Tensor) and not threshold:
         return torch.sigmoid(chi / eta)
     # torch.sigmoid maps +-inf to 1/0, so an overflowing ratio stays finite.
     return torch.sigmoid((chi - threshold) / eta)

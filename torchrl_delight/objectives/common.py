@@ -7,6 +7,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from tensordict.utils import unravel_key_list
 from torch import nn
+from torch.nn.modules import module as _torch_modules  # global module hooks (has_hooks)
 from torchrl.modules import ValueOperator
 
 from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean, relative_temperature
@@ -196,6 +197,18 @@ class GateSettings:
         check_gate_arguments(threshold=value)
         self._threshold = self._setting("threshold", value)
 
+    def _applied_threshold(self) -> float | torch.Tensor:
+        """The threshold as the gate applies it: 0 for a tensor of zeros (a population's usual one),
+        whose subtraction changes no value. Read again after the tensor changes in place."""
+        threshold = self._threshold
+        if not isinstance(threshold, torch.Tensor):
+            return threshold
+        seen = self.__dict__.get("_zero_threshold_seen")
+        if seen is None or seen[0] is not threshold or seen[1] != threshold._version:
+            seen = (threshold, threshold._version, not bool(threshold.any()))
+            self.__dict__["_zero_threshold_seen"] = seen
+        return 0.0 if seen[2] else threshold
+
     def _valid_mask(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor | None:
         """The padding mask the loss reduction will apply, broadcast to ``like``."""
         mask = None
@@ -228,9 +241,10 @@ class GateSettings:
                     f"(its first group_dims={self.group_dims} dimensions)"
                 )
         eta = self.gate_temperature(chi, mask) if temperature is None else temperature
+        threshold = self._applied_threshold()
         kinds = self._gate
         if isinstance(kinds, str):
-            return apply_gate(chi, eta, kinds, self._threshold)
+            return apply_gate(chi, eta, kinds, threshold)
         if len(kinds) != groups.numel():
             raise ValueError(
                 f"gate lists {len(kinds)} kinds but the batch has {groups.numel()} groups of shape {tuple(groups)} "
@@ -238,7 +252,7 @@ class GateSettings:
             )
         weight = None
         for kind, uses in self._kind_masks.items():  # each distinct kind once, for the groups that use it
-            part = apply_gate(chi, eta, kind, self._threshold)
+            part = apply_gate(chi, eta, kind, threshold)
             chosen = broadcast_groups(uses.to(chi.device).reshape(groups), chi)
             weight = part if weight is None else torch.where(chosen, part, weight)
         return weight
@@ -297,11 +311,13 @@ def plain_module(network) -> tuple[nn.Module, str, str] | None:
 
     That is a :class:`~tensordict.nn.TensorDictModule` (or TorchRL's ``ValueOperator``,
     which only sets its keys) around an ``nn.Module`` that reads one key and writes one,
-    both plain strings, with no method, extra arguments or hooks. A loss may then call
-    ``module`` directly: TensorDictModule's call costs a small network's update more than
-    the network itself (its output conversion alone, ``TensorDict.from_any``, searches
-    the import path for pandas on every call in tensordict 0.14). Hooks registered
-    later are for the caller to check (:func:`has_hooks`) before each direct call.
+    both plain strings, with no method, extra arguments, hooks or ``__call__`` of its
+    own. A loss may then call ``module.forward`` directly: TensorDictModule's call costs
+    a small network's update more than the network itself (its output conversion alone,
+    ``TensorDict.from_any``, searches the import path for pandas on every call in
+    tensordict 0.14), and ``nn.Module``'s call machinery a sixth of a 128-unit MLP's
+    forward here. Hooks registered later are for the caller to check (:func:`has_hooks`)
+    before each direct call.
     """
     if type(network) not in (TensorDictModule, ValueOperator):
         return None
@@ -310,11 +326,22 @@ def plain_module(network) -> tuple[nn.Module, str, str] | None:
         return None
     if network.method is not None or network.method_kwargs or network._kwargs is not None or network._get_kwargs:
         return None
-    if has_hooks(network) or not isinstance(network.module, nn.Module):
+    module = network.module
+    if not isinstance(module, nn.Module) or type(module).__call__ is not nn.Module.__call__ or has_hooks(network, module):
         return None
-    return network.module, in_keys[0], out_keys[0]
+    return module, in_keys[0], out_keys[0]
 
 
 def has_hooks(*networks: nn.Module) -> bool:
-    """Any of ``networks`` has forward hooks of its own, which only its ``__call__`` runs."""
-    return any(network._forward_hooks or network._forward_pre_hooks for network in networks)
+    """Whether calling any of ``networks`` does more than its ``forward``: it has hooks of its own
+    or a ``compile()``-d call, or global module hooks are registered (all of which only ``__call__`` runs)."""
+    if (
+        _torch_modules._global_forward_hooks or _torch_modules._global_forward_pre_hooks
+        or _torch_modules._global_backward_hooks or _torch_modules._global_backward_pre_hooks
+    ):
+        return True
+    return any(
+        network._forward_hooks or network._forward_pre_hooks or network._backward_hooks
+        or network._backward_pre_hooks or network._compiled_call_impl is not None
+        for network in networks
+    )

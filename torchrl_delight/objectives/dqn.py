@@ -137,7 +137,9 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             )
         self._plain_q = _find_plain_q_network(self.value_network)
         # A hook registered on any of these later sends the calls through TensorDict again.
-        self._plain_q_parts = (self.value_network, *self.value_network.module) if self._plain_q is not None else ()
+        self._plain_q_parts = (
+            (self.value_network, *self.value_network.module, self._plain_q[0]) if self._plain_q is not None else ()
+        )
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
@@ -208,17 +210,17 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     def _online_values(self, tensordict: TensorDictBase) -> torch.Tensor:
         """``Q(s, .)`` with its graph, from the Q-network's module called directly."""
         module, in_key, _ = self._plain_q
-        return module(tensordict.get(in_key))
+        return module.forward(tensordict.get(in_key))  # its hooks checked: has_hooks
 
     def _next_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
         """``(Q_target(s', .), Q(s', .))`` (the first is the online network's without ``delay_value``; the
         second is None where neither double DQN nor it needs it), called directly; under no-grad."""
         module, in_key, _ = self._plain_q
         next_obs = tensordict.get(("next", in_key))
-        next_online = module(next_obs) if self.double_dqn or not self.delay_value else None
+        next_online = module.forward(next_obs) if self.double_dqn or not self.delay_value else None
         if not self.delay_value:
             return next_online, next_online
-        return self._target_module()(next_obs), next_online
+        return self._target_module().forward(next_obs), next_online
 
     def _target_module(self) -> nn.Module:
         """A copy of the Q-network whose weights *are* the target parameters.

@@ -330,18 +330,18 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     def _state_values(self, states: TensorDictBase, value_key) -> torch.Tensor:
         """The critic's ``value_key`` output on ``states``, called directly where it is a plain module."""
         plain = self._plain_critic
-        if plain is not None and plain[2] == value_key and not has_hooks(self.critic_network):
+        if plain is not None and plain[2] == value_key and not has_hooks(self.critic_network, plain[0]):
             module, in_key, _ = plain
-            return module(states.get(in_key))
+            return module.forward(states.get(in_key))
         return self.critic_network(states.select(*self.critic_network.in_keys)).get(value_key)
 
     def _policy(self, tensordict: TensorDictBase):
         """The actor's distribution on ``tensordict``, whose parameters it writes there (as ``get_dist`` does)."""
         plain = self._plain_actor
-        if plain is None or has_hooks(self.actor_network, *self.actor_network.module):
+        if plain is None or has_hooks(self.actor_network, *self.actor_network.module, plain[0]):
             return self.actor_network.get_dist(tensordict)
         head, in_key, out_key, probabilistic = plain
-        tensordict.set(out_key, head(tensordict.get(in_key)))
+        tensordict.set(out_key, head.forward(tensordict.get(in_key)))
         return probabilistic.get_dist(tensordict)
 
     def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, mask: torch.Tensor | None) -> torch.Tensor:
