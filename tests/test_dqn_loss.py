@@ -272,6 +272,32 @@ def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
     assert set(without(batch.clone()).keys()) == set(out_with.keys())
 
 
+def test_only_a_network_whose_call_is_nn_modules_and_has_no_hooks_is_called_directly():
+    from tensordict.nn import TensorDictModule
+
+    from torchrl_delight.objectives.common import has_hooks, plain_module
+
+    class OwnCall(nn.Sequential):
+        def __call__(self, *args, **kwargs):
+            return super().__call__(*args, **kwargs)
+
+    class OwnCallImpl(nn.Sequential):
+        def _call_impl(self, *args, **kwargs):
+            return super()._call_impl(*args, **kwargs)
+
+    def wrapped(net):
+        return TensorDictModule(net, in_keys=["observation"], out_keys=["action_value"])
+
+    assert plain_module(wrapped(nn.Sequential(nn.Linear(N_OBS, N_ACT)))) is not None
+    assert plain_module(wrapped(OwnCall(nn.Linear(N_OBS, N_ACT)))) is None
+    assert plain_module(wrapped(OwnCallImpl(nn.Linear(N_OBS, N_ACT)))) is None
+    compiled = nn.Linear(N_OBS, N_ACT)
+    compiled.compile()  # sets the compiled call; nothing is compiled until it is called
+    backward_pre = nn.Linear(N_OBS, N_ACT)
+    backward_pre.register_full_backward_pre_hook(lambda *args: None)
+    assert has_hooks(compiled) and has_hooks(backward_pre) and not has_hooks(nn.Linear(N_OBS, N_ACT))
+
+
 @pytest.mark.parametrize("hook", ["forward on the inner network", "full backward on the inner network", "global forward"])
 def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_directly(hook):
     # The direct route calls the network's forward, skipping nn.Module.__call__, only while

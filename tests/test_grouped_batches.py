@@ -123,6 +123,25 @@ def test_a_tensor_threshold_changed_in_place_after_a_call_gates_the_next_call():
     after = loss(batch.clone())["gate_mean"]
     torch.testing.assert_close(after, changed(batch.clone())["gate_mean"])
     assert after[1] < before[1] and torch.equal(after[[0, 2]], before[[0, 2]])
+    for write in ("data", "numpy"):  # writes that bypass autograd's version counter are seen too
+        loss.threshold.zero_()
+        torch.testing.assert_close(loss(batch.clone())["gate_mean"], before)
+        (loss.threshold.data if write == "data" else torch.from_numpy(loss.threshold.numpy()))[1] = 2.0
+        torch.testing.assert_close(loss(batch.clone())["gate_mean"], after)
+
+
+def test_a_threshold_of_zeros_gates_as_a_tensor_of_its_dtype_would():
+    from torchrl_delight.gate import apply_gate
+
+    loss = make_loss(eta=torch.ones(3), threshold=torch.zeros(3), group_dims=1)
+    chi = torch.randn(3, 5)
+    assert torch.equal(loss.gate_weight(chi), apply_gate(chi, torch.ones(3), "sigmoid", torch.zeros(3)))
+    number_eta = make_loss(eta=1.0, threshold=torch.zeros(3), group_dims=1)
+    low = chi.to(torch.bfloat16)  # float32 zeros promote a bfloat16 gate, as their subtraction does
+    assert number_eta.gate_weight(low).dtype == apply_gate(low, 1.0, "sigmoid", torch.zeros(3)).dtype == torch.float32
+    with torch.inference_mode():
+        inference = make_loss(eta=torch.ones(3), threshold=torch.zeros(3), group_dims=1)
+    assert torch.equal(inference.gate_weight(chi), loss.gate_weight(chi))
 
 
 def test_groups_may_differ_in_gate_kind_and_advantage_standardisation():

@@ -5,6 +5,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -22,6 +24,10 @@ def test_the_trainers_import_without_torch_dynamo_and_torch_compile_works_after(
             from torchrl_delight.study.trainers import dqn, pg, ppo
         assert "torch._dynamo" not in sys.modules, "the real torch._dynamo was imported"
         assert "_dynamo" not in torch.__dict__
+        with deferred_torch_dynamo():  # probing the module inside the block finds its spec without importing it
+            import importlib.util
+            assert importlib.util.find_spec("torch._dynamo").name == "torch._dynamo"
+        assert "torch._dynamo" not in sys.modules
         # After the block the real module is imported on first use, and compiling works.
         assert torch._dynamo.config.inline_inbuilt_nn_modules is not None
         assert type(sys.modules["torch._dynamo"]) is types.ModuleType
@@ -76,8 +82,9 @@ def test_the_block_does_nothing_where_torch_dynamo_is_already_imported():
     assert sys.modules["torch._dynamo"] is real
 
 
-def test_a_training_run_never_imports_torch_dynamo(tmp_path):
-    command = [sys.executable, "-X", "importtime", str(ROOT / "train.py"), "method=delight_dqn", "episodes=3",
+@pytest.mark.parametrize("method", ["delight_dqn", "dpg"])
+def test_a_training_run_never_imports_torch_dynamo(tmp_path, method):
+    command = [sys.executable, "-X", "importtime", str(ROOT / "train.py"), f"method={method}", "episodes=3",
                "progress=false", f"hydra.run.dir={tmp_path}"]
     result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr

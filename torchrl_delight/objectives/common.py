@@ -197,17 +197,18 @@ class GateSettings:
         check_gate_arguments(threshold=value)
         self._threshold = self._setting("threshold", value)
 
-    def _applied_threshold(self) -> float | torch.Tensor:
-        """The threshold as the gate applies it: 0 for a tensor of zeros (a population's usual one),
-        whose subtraction changes no value. Read again after the tensor changes in place."""
+    def _applied_threshold(self, chi: torch.Tensor) -> float | torch.Tensor:
+        """The threshold as the gate applies it to ``chi``: 0 for a CPU tensor of zeros of ``chi``'s
+        dtype (a population's usual one), whose subtraction changes no value; checked on every call,
+        so a change in place, by any route, is seen."""
         threshold = self._threshold
-        if not isinstance(threshold, torch.Tensor):
-            return threshold
-        seen = self.__dict__.get("_zero_threshold_seen")
-        if seen is None or seen[0] is not threshold or seen[1] != threshold._version:
-            seen = (threshold, threshold._version, not bool(threshold.any()))
-            self.__dict__["_zero_threshold_seen"] = seen
-        return 0.0 if seen[2] else threshold
+        if (
+            isinstance(threshold, torch.Tensor) and threshold.dtype == chi.dtype
+            and threshold.device.type == "cpu" == chi.device.type and not threshold.requires_grad
+            and not threshold.numpy().any()  # NumPy: a fraction of a torch reduction's cost here
+        ):
+            return 0.0
+        return threshold
 
     def _valid_mask(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor | None:
         """The padding mask the loss reduction will apply, broadcast to ``like``."""
@@ -241,7 +242,7 @@ class GateSettings:
                     f"(its first group_dims={self.group_dims} dimensions)"
                 )
         eta = self.gate_temperature(chi, mask) if temperature is None else temperature
-        threshold = self._applied_threshold()
+        threshold = self._applied_threshold(chi)
         kinds = self._gate
         if isinstance(kinds, str):
             return apply_gate(chi, eta, kinds, threshold)
@@ -327,9 +328,15 @@ def plain_module(network) -> tuple[nn.Module, str, str] | None:
     if network.method is not None or network.method_kwargs or network._kwargs is not None or network._get_kwargs:
         return None
     module = network.module
-    if not isinstance(module, nn.Module) or type(module).__call__ is not nn.Module.__call__ or has_hooks(network, module):
+    if not isinstance(module, nn.Module) or has_hooks(network, module) or any(
+        getattr(type(module), name) is not getattr(nn.Module, name) for name in _CALL_MACHINERY
+    ):
         return None
     return module, in_keys[0], out_keys[0]
+
+
+# What nn.Module's call runs before forward; a module overriding any of it is not called directly.
+_CALL_MACHINERY = ("__call__", "_wrapped_call_impl", "_call_impl")
 
 
 def has_hooks(*networks: nn.Module) -> bool:

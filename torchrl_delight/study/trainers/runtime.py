@@ -6,6 +6,7 @@ import contextlib
 import ctypes
 import gc
 import importlib
+import importlib.util
 import random
 import sys
 import types
@@ -68,7 +69,9 @@ class _DeferredDynamo(types.ModuleType):
     """Stands in for ``torch._dynamo`` while TensorDict and TorchRL are imported (see :func:`deferred_torch_dynamo`).
 
     The compile markers pass functions through unchanged; any other attribute imports
-    the real module and is read from it, so code holding this object still works.
+    the real module and is read from it, so code holding this object still works. Its
+    submodules cannot be imported while it stands in (that is refused in one line: the
+    import system would run a second copy of one the real package has imported).
     """
 
     marking = True
@@ -86,11 +89,16 @@ def _unmarked(fn=None, *args, **kwargs):
     return (lambda function: function) if fn is None else fn
 
 
-def _real_dynamo(stand_in: _DeferredDynamo | None = None):
-    if stand_in is not None and sys.modules.get("torch._dynamo") is stand_in:
+def _uninstall(stand_in: _DeferredDynamo) -> None:
+    """Take the stand-in out of ``sys.modules`` and ``torch``, where it still is."""
+    if sys.modules.get("torch._dynamo") is stand_in:
         del sys.modules["torch._dynamo"]
-        if torch.__dict__.get("_dynamo") is stand_in:
-            del torch._dynamo
+    if torch.__dict__.get("_dynamo") is stand_in:
+        del torch._dynamo
+
+
+def _real_dynamo(stand_in: _DeferredDynamo):
+    _uninstall(stand_in)
     return importlib.import_module("torch._dynamo")
 
 
@@ -103,21 +111,21 @@ def deferred_torch_dynamo():
     TensorDict and TorchRL together, for a training run that never compiles. Inside
     the block the markers leave functions as they are, which is what they do in eager
     execution; the real ``torch._dynamo`` is imported if anything reads more of it,
-    and on first use after the block. (Functions defined here carry no compile marks: a
-    process that means to ``torch.compile`` them should import them outside the block.)
-    Does nothing where ``torch._dynamo`` is already imported.
+    and on first use after the block. What is imported here stays unmarked: functions
+    defined in the block, and a marker a module binds to a name of its own there (e.g.
+    ``from torch._dynamo import disable``), which stays a pass-through for good. A
+    process that means to ``torch.compile`` such code should import it outside the
+    block. Does nothing where ``torch._dynamo`` is already imported.
     """
     if "torch._dynamo" in sys.modules:
         yield
         return
     stand_in = _DeferredDynamo("torch._dynamo")
+    stand_in.__spec__ = importlib.util.find_spec("torch._dynamo")  # found, not imported: for probes of the module
     sys.modules["torch._dynamo"] = stand_in
     torch._dynamo = stand_in
     try:
         yield
     finally:
         stand_in.marking = False
-        if sys.modules.get("torch._dynamo") is stand_in:
-            del sys.modules["torch._dynamo"]
-        if torch.__dict__.get("_dynamo") is stand_in:
-            del torch._dynamo
+        _uninstall(stand_in)
