@@ -3,11 +3,10 @@
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from training import ROOT, train_command
 
 
 def run_fresh(code: str) -> subprocess.CompletedProcess:
@@ -83,10 +82,9 @@ def test_the_block_does_nothing_where_torch_dynamo_is_already_imported():
 
 
 @pytest.mark.parametrize("method", ["delight_dqn", "dpg"])
-def test_a_training_run_never_imports_torch_dynamo(tmp_path, method):
-    command = [sys.executable, "-X", "importtime", str(ROOT / "train.py"), f"method={method}", "episodes=3",
-               "progress=false", f"hydra.run.dir={tmp_path}"]
-    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+def test_a_training_run_never_imports_torch_dynamo(tmp_path, method, monkeypatch):
+    monkeypatch.setenv("PYTHONPROFILEIMPORTTIME", "1")  # python -X importtime: every import's time on stderr
+    result = train_command(f"method={method}", "episodes=3", "progress=false", f"hydra.run.dir={tmp_path}", timeout=300)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "summary.json").exists()
     imported = {line.rsplit("|", 1)[-1].strip() for line in result.stderr.splitlines() if line.startswith("import time:")}
