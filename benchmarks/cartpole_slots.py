@@ -2,7 +2,7 @@
 
     python benchmarks/cartpole_slots.py
 
-- ``CartPoleSlots``: train.py's NumPy dynamics for all K at once (``envs/slots.py``);
+- ``CartPoleSlots``: train.py's compiled dynamics, one loop over the K (``envs/slots.py``);
 - ``GymSlots``: one Gymnasium CartPole-v1 per environment, stepped one after another;
 - Gymnasium's ``CartPoleVectorEnv``: one call for all K (it also checks the actions
   and resets finished environments inside the step);

@@ -52,7 +52,7 @@ def timed(owner, name: str, label: str):
 def instrument() -> None:
     timed(gymnasium.wrappers.TimeLimit, "step", "env.step (Gymnasium)")
     timed(gymnasium.wrappers.TimeLimit, "reset", "env.reset")
-    timed(slots.CartPoleSlots, "step", "env.step (CartPole slots, NumPy dynamics)")
+    timed(slots.CartPoleSlots, "step", "env.step (CartPole slots, compiled dynamics)")
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
     timed(replay.TransitionBuffer, "add_steps", "replay add")

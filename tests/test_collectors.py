@@ -396,11 +396,37 @@ def test_vectorised_acrobot_slots_step_exactly_like_gymnasium_acrobot():
                              slot_trajectories(GymSlots("Acrobot-v1", 4), 4, 3, episodes=3), at_least=1000)
 
 
-def test_vectorised_cartpole_slots_step_exactly_like_gymnasium_cartpole():
+def balancing_trajectories(slots, n: int, episodes: int) -> tuple[list, int]:
+    """Every reset and step of ``n`` slots pushed toward upright (episodes that reach the 500-step
+    truncation), with one slot sitting out every other step, actions as int32; and how many were truncated."""
+    seen, truncations = [], 0
+    for episode in range(episodes):
+        obs = np.array([slots.reset(s, seed=200 + s if episode == 0 else None) for s in range(n)])
+        seen.append(obs.copy())
+        live, t = np.arange(n), 0
+        while len(live):
+            stepping = live[1:] if t % 2 and len(live) > 1 else live
+            actions = (obs[stepping, 2] + obs[stepping, 3] > 0).astype(np.int32)
+            observation, reward, terminated, truncated = slots.step(stepping, actions)
+            seen += [stepping.copy(), observation, reward, terminated, truncated]
+            obs[stepping] = observation
+            live = np.setdiff1d(live, stepping[terminated | truncated])
+            truncations += int(truncated.sum())
+            t += 1
+    return seen, truncations
+
+
+def test_cartpole_slots_step_exactly_like_gymnasium_cartpole():
     from torchrl_delight.study.envs.slots import CartPoleSlots, GymSlots
 
     assert_same_trajectories(slot_trajectories(CartPoleSlots(3), 3, 2, episodes=4),
                              slot_trajectories(GymSlots("CartPole-v1", 3), 3, 2, episodes=4), at_least=100)
+    assert_same_trajectories(slot_trajectories(CartPoleSlots(1), 1, 2, episodes=6),
+                             slot_trajectories(GymSlots("CartPole-v1", 1), 1, 2, episodes=6), at_least=50)
+    # Long episodes, to the truncation, with slots sitting out steps.
+    compiled, truncations = balancing_trajectories(CartPoleSlots(2), 2, episodes=2)
+    assert_same_trajectories(compiled, balancing_trajectories(GymSlots("CartPole-v1", 2), 2, episodes=2)[0], at_least=2000)
+    assert truncations >= 2
     # A slot's stream survives a checkpoint: restored, it restarts the same next episode.
     slots = CartPoleSlots(2)
     slots.reset(1, seed=7)

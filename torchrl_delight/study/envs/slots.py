@@ -3,12 +3,14 @@
 Each slot is one environment with its own random stream (seeded by its own seed on its
 first reset), so what happens in a slot does not depend on the other slots.
 :func:`make_slots` picks the cheapest way to step a task's slots: CartPole-v1's
-dynamics as NumPy arrays for 3 or more CartPole-v1 slots (one set of array operations
-steps every slot), one Gymnasium environment per slot otherwise.
+dynamics compiled (one loop over the slots stepped), Acrobot-v1's as NumPy arrays for 8
+or more slots (one set of array operations steps every slot), one Gymnasium
+environment per slot otherwise.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import gymnasium as gym
@@ -64,30 +66,31 @@ class GymSlots:
 
 
 class CartPoleSlots:
-    """CartPole-v1 slots whose dynamics are computed for every slot at once, as NumPy arrays.
+    """CartPole-v1 slots stepped by one compiled loop over the stepped slots (Numba).
 
     The physics are CartPole-v1's (Barto, Sutton and Anderson 1983, Euler steps of 0.02
-    s; the same float64 operations in the same order as Gymnasium's ``CartPoleEnv`` and
-    ``CartPoleVectorEnv``), so a slot's episodes are bitwise a Gymnasium CartPole-v1's
-    (``tests/test_collectors.py`` checks trajectories). Each slot draws its start state
-    from its own stream as CartPole-v1 does (``uniform(-0.05, 0.05)`` for the four state
-    variables from ``np_random`` seeded by the reset's seed). Slots not stepped are
-    advanced anyway and restarted before their next episode.
+    s; the same float64 operations in the same order as Gymnasium's ``CartPoleEnv``,
+    compiled without fast-math, so nothing is reassociated or fused), so a slot's
+    episodes are bitwise a Gymnasium CartPole-v1's (``tests/test_collectors.py`` checks
+    trajectories, to the 500-step truncation). Each slot draws its start state from
+    its own stream as CartPole-v1 does (``uniform(-0.05, 0.05)`` for the four state
+    variables from ``np_random`` seeded by the reset's seed).
+
+    Why compiled: a Gymnasium CartPole step (with its wrappers) costs about 20 us here
+    and the same dynamics as NumPy array operations about 25 us for any number of
+    slots, nearly all of it per-call overhead; the compiled loop costs 1-2 us for 1-16
+    slots (``python benchmarks/cartpole_slots.py``). Numba is imported, and the loop
+    loaded from its on-disk cache (compiled on the first run), when the first
+    CartPole slots are made: about 0.6 s of a run's start-up.
     """
 
-    GRAVITY, MASS_CART, MASS_POLE, HALF_LENGTH, FORCE, TAU = 9.8, 1.0, 0.1, 0.5, 10.0, 0.02
-    X_LIMIT, THETA_LIMIT = 2.4, 12 * 2 * math.pi / 360
-    _TOTAL_MASS, _POLE_MOMENT = MASS_POLE + MASS_CART, MASS_POLE * HALF_LENGTH
-    _FORCES = np.array([-FORCE, FORCE])  # action 0 pushes left, 1 right
-
     def __init__(self, n_slots: int):
+        self._step = _compiled_cartpole_step()
         self.max_episode_steps = gym.spec("CartPole-v1").max_episode_steps
         self.observation_size = 4
         self.state = np.zeros((4, n_slots))  # x, x_dot, theta, theta_dot
         self.steps = np.zeros(n_slots, dtype=np.int64)
         self._rngs = [None] * n_slots
-        self._force = np.zeros(n_slots)
-        self._rates = np.zeros((4, n_slots))
         self._rewards = np.ones(n_slots)  # 1 for every step, the last included
         self._rewards.flags.writeable = False
 
@@ -99,25 +102,14 @@ class CartPoleSlots:
         return self.state[:, slot].astype(np.float32)
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
-        index = slot_index(slots, len(self.steps))
-        self._force[index] = self._FORCES[actions]
-        x, x_dot, theta, theta_dot = self.state
-        cos, sin = np.cos(theta), np.sin(theta)
-        temp = (self._force + self._POLE_MOMENT * np.square(theta_dot) * sin) / self._TOTAL_MASS
-        theta_acc = (self.GRAVITY * sin - cos * temp) / (
-            self.HALF_LENGTH * (4.0 / 3.0 - self.MASS_POLE * np.square(cos) / self._TOTAL_MASS)
+        n = len(slots)
+        obs = np.empty((n, 4), dtype=np.float32)
+        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        self._step(
+            self.state, self.steps, np.ascontiguousarray(slots, dtype=np.int64),
+            np.ascontiguousarray(actions, dtype=np.int64), self.max_episode_steps, obs, terminated, truncated,
         )
-        x_acc = temp - self._POLE_MOMENT * theta_acc * cos / self._TOTAL_MASS
-        # Euler: every variable moves by TAU times its rate before this step.
-        rates = self._rates
-        rates[0], rates[1], rates[2], rates[3] = x_dot, x_acc, theta_dot, theta_acc
-        rates *= self.TAU
-        self.state += rates
-        self.steps += 1
-        state = self.state[:, index]
-        terminated = (np.abs(state[0]) > self.X_LIMIT) | (np.abs(state[2]) > self.THETA_LIMIT)
-        truncated = self.steps[index] >= self.max_episode_steps
-        return state.T.astype(np.float32), self._rewards[: len(slots)], terminated, truncated
+        return obs, self._rewards[:n], terminated, truncated
 
     def rng_state(self, slot: int) -> dict:
         return self._rngs[slot].bit_generator.state
@@ -128,6 +120,41 @@ class CartPoleSlots:
 
     def close(self) -> None:
         pass
+
+
+# CartPole-v1's constants (Gymnasium's CartPoleEnv); module globals, which Numba compiles in as constants.
+GRAVITY, MASS_CART, MASS_POLE, HALF_LENGTH, FORCE, TAU = 9.8, 1.0, 0.1, 0.5, 10.0, 0.02
+TOTAL_MASS, POLE_MOMENT = MASS_POLE + MASS_CART, MASS_POLE * HALF_LENGTH
+X_LIMIT, THETA_LIMIT = 2.4, 12 * 2 * math.pi / 360
+
+
+def _cartpole_step(state, steps, slots, actions, max_steps, obs, terminated, truncated):
+    """One CartPole-v1 step of each of ``slots`` (action 0 pushes left, 1 right), written as
+    Gymnasium's ``CartPoleEnv.step`` computes it; fills ``obs``, ``terminated``, ``truncated``."""
+    for j in range(slots.shape[0]):
+        s = slots[j]
+        x, x_dot, theta, theta_dot = state[0, s], state[1, s], state[2, s], state[3, s]
+        force = FORCE if actions[j] == 1 else -FORCE
+        cos, sin = math.cos(theta), math.sin(theta)
+        temp = (force + POLE_MOMENT * (theta_dot * theta_dot) * sin) / TOTAL_MASS
+        theta_acc = (GRAVITY * sin - cos * temp) / (HALF_LENGTH * (4.0 / 3.0 - MASS_POLE * (cos * cos) / TOTAL_MASS))
+        x_acc = temp - POLE_MOMENT * theta_acc * cos / TOTAL_MASS
+        # Euler: every variable moves by TAU times its rate before this step.
+        x, x_dot, theta, theta_dot = x + TAU * x_dot, x_dot + TAU * x_acc, theta + TAU * theta_dot, theta_dot + TAU * theta_acc
+        state[0, s], state[1, s], state[2, s], state[3, s] = x, x_dot, theta, theta_dot
+        steps[s] += 1
+        obs[j, 0], obs[j, 1], obs[j, 2], obs[j, 3] = x, x_dot, theta, theta_dot
+        terminated[j] = abs(x) > X_LIMIT or abs(theta) > THETA_LIMIT
+        truncated[j] = steps[s] >= max_steps
+
+
+@functools.cache
+def _compiled_cartpole_step():
+    """:func:`_cartpole_step` compiled for its one signature (C-contiguous arrays), kept in Numba's on-disk cache."""
+    import numba  # here, not at the top: only runs that step CartPole slots pay for loading it
+
+    signature = "void(float64[:, ::1], int64[::1], int64[::1], int64[::1], int64, float32[:, ::1], boolean[::1], boolean[::1])"
+    return numba.njit(signature, cache=True)(_cartpole_step)
 
 
 class AcrobotSlots:
@@ -230,9 +257,6 @@ def _wrap(x: np.ndarray, low: float, high: float) -> np.ndarray:
     return x
 
 
-# benchmarks/cartpole_slots.py, here: CartPoleSlots about 15-16 us a step for 1 to 16
-# slots, one Gymnasium CartPole per slot 7.6 us a slot (14.3 for 2): arrays pay from 3.
-VECTOR_CARTPOLE_FROM = 3
 # Where AcrobotSlots overtakes one Gymnasium Acrobot-v1 per slot (python
 # benchmarks/cartpole_slots.py times both): between 2 slots (3x slower) and 10 (2x faster).
 VECTOR_ACROBOT_FROM = 8
@@ -240,7 +264,7 @@ VECTOR_ACROBOT_FROM = 8
 
 def make_slots(env_id: str, n_slots: int):
     """``n_slots`` environments of ``env_id``, stepped the cheapest way available."""
-    if env_id == "CartPole-v1" and n_slots >= VECTOR_CARTPOLE_FROM:
+    if env_id == "CartPole-v1":
         return CartPoleSlots(n_slots)
     if env_id == "Acrobot-v1" and n_slots >= VECTOR_ACROBOT_FROM:
         return AcrobotSlots(n_slots)
