@@ -6,7 +6,7 @@
 - ``GymSlots``: one Gymnasium CartPole-v1 per environment, stepped one after another;
 - Gymnasium's ``CartPoleVectorEnv``: one call for all K (it also checks the actions
   and resets finished environments inside the step);
-- for Acrobot-v1, ``AcrobotSlots`` (the NumPy dynamics) against ``GymSlots``.
+- for Acrobot-v1, ``AcrobotSlots`` (its compiled dynamics) against ``GymSlots``.
 
 Each step is timed over 2,000 steps from a fresh start, the median of 5 repeats; every
 environment is restarted every 50 steps (``reset`` included, as in a run whose

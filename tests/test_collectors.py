@@ -383,17 +383,19 @@ def slot_trajectories(slots, n: int, n_actions: int, episodes: int) -> list:
     return seen
 
 
-def assert_same_trajectories(vectorised: list, gymnasium: list, at_least: int) -> None:
-    assert len(vectorised) == len(gymnasium) > at_least
-    for a, b in zip(vectorised, gymnasium):
+def assert_same_trajectories(ours: list, gymnasium: list, at_least: int) -> None:
+    assert len(ours) == len(gymnasium) > at_least
+    for a, b in zip(ours, gymnasium):
         np.testing.assert_array_equal(a, b)
 
 
-def test_vectorised_acrobot_slots_step_exactly_like_gymnasium_acrobot():
+def test_acrobot_slots_step_exactly_like_gymnasium_acrobot():
     from torchrl_delight.study.envs.slots import AcrobotSlots, GymSlots
 
     assert_same_trajectories(slot_trajectories(AcrobotSlots(4), 4, 3, episodes=3),
                              slot_trajectories(GymSlots("Acrobot-v1", 4), 4, 3, episodes=3), at_least=1000)
+    assert_same_trajectories(slot_trajectories(AcrobotSlots(1), 1, 3, episodes=2),
+                             slot_trajectories(GymSlots("Acrobot-v1", 1), 1, 3, episodes=2), at_least=500)
 
 
 def balancing_trajectories(slots, n: int, episodes: int) -> tuple[list, int]:

@@ -85,7 +85,7 @@ class CartPoleSlots:
     """
 
     def __init__(self, n_slots: int):
-        self._step = _compiled_cartpole_step()
+        self._step = compiled(_cartpole_step, CARTPOLE_SIGNATURE)
         self.max_episode_steps = gym.spec("CartPole-v1").max_episode_steps
         self.observation_size = 4
         self.state = np.zeros((4, n_slots))  # x, x_dot, theta, theta_dot
@@ -148,32 +148,37 @@ def _cartpole_step(state, steps, slots, actions, max_steps, obs, terminated, tru
         truncated[j] = steps[s] >= max_steps
 
 
-@functools.cache
-def _compiled_cartpole_step():
-    """:func:`_cartpole_step` compiled for its one signature (C-contiguous arrays), kept in Numba's on-disk cache."""
-    import numba  # here, not at the top: only runs that step CartPole slots pay for loading it
+CARTPOLE_SIGNATURE = "void(float64[:, ::1], int64[::1], int64[::1], int64[::1], int64, float32[:, ::1], boolean[::1], boolean[::1])"
 
-    signature = "void(float64[:, ::1], int64[::1], int64[::1], int64[::1], int64, float32[:, ::1], boolean[::1], boolean[::1])"
-    return numba.njit(signature, cache=True)(_cartpole_step)
+
+@functools.cache
+def compiled(step, signature: str):
+    """``step`` compiled by Numba for its one signature (C-contiguous arrays), kept in Numba's on-disk cache.
+
+    Numba is imported here, not at the top: only runs that step compiled slots pay
+    for loading it. Compiled without fast-math: no operation is reassociated, fused
+    or approximated, so the float64 results are those of the same operations in Python.
+    """
+    import numba
+
+    return numba.njit(signature, cache=True)(step)
 
 
 class AcrobotSlots:
-    """Acrobot-v1 slots whose dynamics are computed for the stepped slots at once, as NumPy arrays.
+    """Acrobot-v1 slots stepped by one compiled loop over the stepped slots (Numba).
 
     The physics are Acrobot-v1's (Sutton 1996, the "book" equations, RK4 over one 0.2 s
     step, no torque noise), written as Gymnasium's ``AcrobotEnv`` writes them: the same
-    float64 operations in the same order, so a slot's episodes are bitwise a Gymnasium
+    float64 operations in the same order, its squares through the C library's ``pow``
+    as its scalar code computes them, so a slot's episodes are bitwise a Gymnasium
     Acrobot-v1's (``tests/test_collectors.py`` checks trajectories). Start states are
     drawn as Acrobot-v1 draws them (``uniform(-0.1, 0.1)`` for the four state variables,
     as float32, from ``np_random`` seeded by the reset's seed). One Gymnasium Acrobot
-    step costs about 36 us here, nearly all of it four Python calls of the equations.
+    step costs about 40-60 us here, nearly all of it four Python calls of the equations.
     """
 
-    DT, MAX_VEL_1, MAX_VEL_2 = 0.2, 4 * math.pi, 9 * math.pi
-    LINK_LENGTH_1, LINK_MASS_1, LINK_MASS_2, LINK_COM_POS_1, LINK_COM_POS_2, LINK_MOI = 1.0, 1.0, 1.0, 0.5, 0.5, 1.0
-    _TORQUES = np.array([-1.0, 0.0, 1.0])
-
     def __init__(self, n_slots: int):
+        self._step = compiled(_acrobot_step, ACROBOT_SIGNATURE)
         self.max_episode_steps = gym.spec("Acrobot-v1").max_episode_steps
         self.observation_size = 6
         self.state = np.zeros((n_slots, 4))  # theta1, theta2, dtheta1, dtheta2
@@ -183,89 +188,97 @@ class AcrobotSlots:
     def reset(self, slot: int, seed: int | None = None) -> np.ndarray:
         if seed is not None or self._rngs[slot] is None:
             self._rngs[slot], _ = seeding.np_random(seed)
-        self.state[slot] = self._rngs[slot].uniform(low=-0.1, high=0.1, size=(4,)).astype(np.float32)
+        state = self._rngs[slot].uniform(low=-0.1, high=0.1, size=(1, 4)).astype(np.float32)
+        self.state[slot] = state[0]
         self.steps[slot] = 0
         # Gymnasium's start state is float32, so its first observation's cos and sin are float32's.
-        return self._observation(self.state[slot : slot + 1].astype(np.float32))[0]
+        theta1, theta2 = state[:, 0], state[:, 1]
+        return np.stack([np.cos(theta1), np.sin(theta1), np.cos(theta2), np.sin(theta2), state[:, 2], state[:, 3]], 1)[0]
 
     def step(self, slots: np.ndarray, actions: np.ndarray):
-        y0 = np.concatenate([self.state[slots], self._TORQUES[actions][:, None]], axis=1)
-        dt = self.DT - 0  # Gymnasium integrates over t = [0, dt]
-        dt2 = dt / 2.0
-        k1 = self._derivatives(y0)
-        k2 = self._derivatives(y0 + dt2 * k1)
-        k3 = self._derivatives(y0 + dt2 * k2)
-        k4 = self._derivatives(y0 + dt * k3)
-        state = (y0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))[:, :4]
-        for angle in (0, 1):
-            state[:, angle] = _wrap(state[:, angle], -math.pi, math.pi)
-        state[:, 2] = np.minimum(np.maximum(state[:, 2], -self.MAX_VEL_1), self.MAX_VEL_1)
-        state[:, 3] = np.minimum(np.maximum(state[:, 3], -self.MAX_VEL_2), self.MAX_VEL_2)
-        self.state[slots] = state
-        self.steps[slots] += 1
-        terminated = -np.cos(state[:, 0]) - np.cos(state[:, 1] + state[:, 0]) > 1.0
-        truncated = self.steps[slots] >= self.max_episode_steps
-        return self._observation(state), np.where(terminated, 0.0, -1.0), terminated, truncated
-
-    def _derivatives(self, y: np.ndarray) -> np.ndarray:
-        m1, m2, l1 = self.LINK_MASS_1, self.LINK_MASS_2, self.LINK_LENGTH_1
-        lc1, lc2, I1, I2, g = self.LINK_COM_POS_1, self.LINK_COM_POS_2, self.LINK_MOI, self.LINK_MOI, 9.8
-        theta1, theta2, dtheta1, dtheta2, a = y.T
-        pi = math.pi
-        cos2, sin2 = np.cos(theta2), np.sin(theta2)  # Gymnasium computes each again where used: the same values
-        d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * cos2) + I1 + I2
-        d2 = m2 * (lc2**2 + l1 * lc2 * cos2) + I2
-        phi2 = m2 * lc2 * g * np.cos(theta1 + theta2 - pi / 2.0)
-        phi1 = (
-            -m2 * l1 * lc2 * _squared(dtheta2) * sin2
-            - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin2
-            + (m1 * lc1 + m2 * l1) * g * np.cos(theta1 - pi / 2)
-            + phi2
+        n = len(slots)
+        obs, reward = np.empty((n, 6), dtype=np.float32), np.empty(n)
+        terminated, truncated = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+        self._step(
+            self.state, self.steps, np.ascontiguousarray(slots, dtype=np.int64),
+            np.ascontiguousarray(actions, dtype=np.int64), self.max_episode_steps, 2.0, obs, reward, terminated, truncated,
         )
-        ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * _squared(dtheta1) * sin2 - phi2) / (
-            m2 * lc2**2 + I2 - _squared(d2) / d1
-        )
-        ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
-        return np.stack([dtheta1, dtheta2, ddtheta1, ddtheta2, np.zeros_like(a)], axis=1)
-
-    @staticmethod
-    def _observation(state: np.ndarray) -> np.ndarray:
-        theta1, theta2 = state[:, 0], state[:, 1]
-        return np.stack([np.cos(theta1), np.sin(theta1), np.cos(theta2), np.sin(theta2), state[:, 2], state[:, 3]], 1).astype(np.float32)
+        return obs, reward, terminated, truncated
 
     rng_state = CartPoleSlots.rng_state
     set_rng_state = CartPoleSlots.set_rng_state
     close = CartPoleSlots.close
 
 
-def _squared(x: np.ndarray) -> np.ndarray:
-    """``x ** 2`` as a NumPy float64 scalar computes it (the C library's ``pow``), element by element.
+# Acrobot-v1's constants (Gymnasium's AcrobotEnv, the "book" dynamics).
+ACROBOT_DT, MAX_VEL_1, MAX_VEL_2 = 0.2, 4 * math.pi, 9 * math.pi
+LINK_LENGTH_1, LINK_MASS_1, LINK_MASS_2, LINK_COM_POS_1, LINK_COM_POS_2, LINK_MOI = 1.0, 1.0, 1.0, 0.5, 0.5, 1.0
+ACROBOT_SIGNATURE = (
+    "void(float64[:, ::1], int64[::1], int64[::1], int64[::1], int64, float64,"
+    " float32[:, ::1], float64[::1], boolean[::1], boolean[::1])"
+)
 
-    ``pow(x, 2)`` is not always ``x * x``: here they differ in the last bit for about 1 in
-    1,200 values, and Gymnasium's equations square scalars, so ``x * x`` would drift from them.
+
+def _acrobot_step(state, steps, slots, actions, max_steps, two, obs, reward, terminated, truncated):
+    """One Acrobot-v1 step of each of ``slots`` (actions 0, 1, 2: torque -1, 0, +1), as Gymnasium's
+    ``AcrobotEnv.step`` computes it (``rk4`` over its ``_dsdt``, ``wrap``, ``bound``); fills ``obs``,
+    ``reward``, ``terminated``, ``truncated``.
+
+    ``two`` is 2.0, passed in so that the compiler cannot turn ``pow(x, 2)`` into ``x * x``:
+    the two differ in the last bit for about 1 in 1,200 values, and Gymnasium squares
+    NumPy scalars, which calls the C library's ``pow``.
     """
-    return np.array([math.pow(value, 2) for value in x.tolist()])
-
-
-def _wrap(x: np.ndarray, low: float, high: float) -> np.ndarray:
-    """Gymnasium's ``wrap``: shift by the range's width until within ``[low, high]``."""
-    width = high - low
-    while (x > high).any():
-        x = np.where(x > high, x - width, x)
-    while (x < low).any():
-        x = np.where(x < low, x + width, x)
-    return x
-
-
-# Where AcrobotSlots overtakes one Gymnasium Acrobot-v1 per slot (python
-# benchmarks/cartpole_slots.py times both): between 2 slots (3x slower) and 10 (2x faster).
-VECTOR_ACROBOT_FROM = 8
+    m1, m2, l1, lc1, lc2 = LINK_MASS_1, LINK_MASS_2, LINK_LENGTH_1, LINK_COM_POS_1, LINK_COM_POS_2
+    I1, I2, g, pi = LINK_MOI, LINK_MOI, 9.8, math.pi
+    dt = ACROBOT_DT - 0  # Gymnasium integrates over t = [0, dt]
+    dt2 = dt / 2.0
+    y0, y, k = np.empty(5), np.empty(5), np.empty((4, 5))
+    for j in range(slots.shape[0]):
+        s = slots[j]
+        y0[:4] = state[s]
+        y0[4] = actions[j] - 1.0  # the torque
+        y[:] = y0
+        for stage in range(4):  # RK4: the derivatives at y0, then at y0 + (dt/2, dt/2, dt) times the last ones
+            theta1, theta2, dtheta1, dtheta2, a = y[0], y[1], y[2], y[3], y[4]
+            cos2, sin2 = math.cos(theta2), math.sin(theta2)  # Gymnasium computes each again where used: the same values
+            d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * cos2) + I1 + I2
+            d2 = m2 * (lc2**2 + l1 * lc2 * cos2) + I2
+            phi2 = m2 * lc2 * g * math.cos(theta1 + theta2 - pi / 2.0)
+            phi1 = (
+                -m2 * l1 * lc2 * math.pow(dtheta2, two) * sin2
+                - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin2
+                + (m1 * lc1 + m2 * l1) * g * math.cos(theta1 - pi / 2)
+                + phi2
+            )
+            ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * math.pow(dtheta1, two) * sin2 - phi2) / (
+                m2 * lc2**2 + I2 - math.pow(d2, two) / d1
+            )
+            ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
+            k[stage, 0], k[stage, 1], k[stage, 2], k[stage, 3], k[stage, 4] = dtheta1, dtheta2, ddtheta1, ddtheta2, 0.0
+            step = dt if stage == 2 else dt2
+            for i in range(5):
+                y[i] = y0[i] + step * k[stage, i]
+        for i in range(4):
+            y[i] = y0[i] + dt / 6.0 * (k[0, i] + 2 * k[1, i] + 2 * k[2, i] + k[3, i])
+        for i in range(2):  # wrap the angles into [-pi, pi]
+            while y[i] > pi:
+                y[i] = y[i] - 2 * pi
+            while y[i] < -pi:
+                y[i] = y[i] + 2 * pi
+        y[2], y[3] = min(max(y[2], -MAX_VEL_1), MAX_VEL_1), min(max(y[3], -MAX_VEL_2), MAX_VEL_2)
+        state[s] = y[:4]
+        steps[s] += 1
+        obs[j, 0], obs[j, 1], obs[j, 2], obs[j, 3] = math.cos(y[0]), math.sin(y[0]), math.cos(y[1]), math.sin(y[1])
+        obs[j, 4], obs[j, 5] = y[2], y[3]
+        terminated[j] = -math.cos(y[0]) - math.cos(y[1] + y[0]) > 1.0
+        reward[j] = 0.0 if terminated[j] else -1.0
+        truncated[j] = steps[s] >= max_steps
 
 
 def make_slots(env_id: str, n_slots: int):
     """``n_slots`` environments of ``env_id``, stepped the cheapest way available."""
     if env_id == "CartPole-v1":
         return CartPoleSlots(n_slots)
-    if env_id == "Acrobot-v1" and n_slots >= VECTOR_ACROBOT_FROM:
+    if env_id == "Acrobot-v1":
         return AcrobotSlots(n_slots)
     return GymSlots(env_id, n_slots)
