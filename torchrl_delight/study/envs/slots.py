@@ -2,10 +2,9 @@
 
 Each slot is one environment with its own random stream (seeded by its own seed on its
 first reset), so what happens in a slot does not depend on the other slots.
-:func:`make_slots` picks the cheapest way to step a task's slots: CartPole-v1's
-dynamics compiled (one loop over the slots stepped), Acrobot-v1's as NumPy arrays for 8
-or more slots (one set of array operations steps every slot), one Gymnasium
-environment per slot otherwise.
+:func:`make_slots` picks the cheapest way to step a task's slots: for CartPole-v1 and
+Acrobot-v1, their dynamics as one compiled loop over the slots stepped (bitwise
+Gymnasium's); one Gymnasium environment per slot for the other tasks.
 """
 
 from __future__ import annotations
@@ -78,10 +77,10 @@ class CartPoleSlots:
 
     Why compiled: a Gymnasium CartPole step (with its wrappers) costs about 20 us here
     and the same dynamics as NumPy array operations about 25 us for any number of
-    slots, nearly all of it per-call overhead; the compiled loop costs 1-2 us for 1-16
+    slots, nearly all of it per-call overhead; the compiled loop a few us for 1-16
     slots (``python benchmarks/cartpole_slots.py``). Numba is imported, and the loop
     loaded from its on-disk cache (compiled on the first run), when the first
-    CartPole slots are made: about 0.6 s of a run's start-up.
+    compiled slots are made (:func:`compiled`): about 0.6 s of a run's start-up.
     """
 
     def __init__(self, n_slots: int):
