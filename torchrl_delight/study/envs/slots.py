@@ -125,6 +125,7 @@ class CartPoleSlots:
 GRAVITY, MASS_CART, MASS_POLE, HALF_LENGTH, FORCE, TAU = 9.8, 1.0, 0.1, 0.5, 10.0, 0.02
 TOTAL_MASS, POLE_MOMENT = MASS_POLE + MASS_CART, MASS_POLE * HALF_LENGTH
 X_LIMIT, THETA_LIMIT = 2.4, 12 * 2 * math.pi / 360
+CARTPOLE_SIGNATURE = "void(float64[:, ::1], int64[::1], int64[::1], int64[::1], int64, float32[:, ::1], boolean[::1], boolean[::1])"
 
 
 def _cartpole_step(state, steps, slots, actions, max_steps, obs, terminated, truncated):
@@ -145,9 +146,6 @@ def _cartpole_step(state, steps, slots, actions, max_steps, obs, terminated, tru
         obs[j, 0], obs[j, 1], obs[j, 2], obs[j, 3] = x, x_dot, theta, theta_dot
         terminated[j] = abs(x) > X_LIMIT or abs(theta) > THETA_LIMIT
         truncated[j] = steps[s] >= max_steps
-
-
-CARTPOLE_SIGNATURE = "void(float64[:, ::1], int64[::1], int64[::1], int64[::1], int64, float32[:, ::1], boolean[::1], boolean[::1])"
 
 
 @functools.cache
