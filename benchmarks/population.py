@@ -15,11 +15,20 @@ launcher and 2 workers:
 
 ``--repeats`` rounds, the order flipped every round; figures are medians, ratios
 baseline / contender. Results go to ``benchmarks/population.json``.
+
+Beside each time, the env-step calls of the busiest process, counted from the runs'
+``metrics.csv`` (:func:`busiest_calls`): one run per process, the sweep's env steps
+shared evenly by the workers; a population, its largest group's rounds (a PG group
+steps its members' episodes in lockstep, each round as long as the longest; a DQN
+group steps every member that still trains). Their ratio is the speedup a population
+would have if a round of all its members cost what one run's step costs, and
+nothing else (updates, start-up) counted.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import statistics
@@ -35,29 +44,62 @@ CONTESTS = {
     "pg": {
         "title": "16 CartPole DPG runs (8 etas x 2 seeds)",
         "sweep": ["seed=0,1", "eta=0.01,0.1,0.3,1,3,10,30,100", "method=dpg"],
-        "runs": 16, "episodes": 1000, "sizes": [1, 8, 16],
+        "runs": 16, "episodes": 1000, "sizes": [1, 8, 16], "lockstep_episodes": True,
     },
     "dqn": {
         "title": "8 CartPole Delightful DQN runs (8 seeds)",
         "sweep": ["seed=0,1,2,3,4,5,6,7", "method=delight_dqn"],
-        "runs": 8, "episodes": 300, "sizes": [1, 4, 8],
+        "runs": 8, "episodes": 300, "sizes": [1, 4, 8], "lockstep_episodes": False,
     },
 }
+WORKERS = 2
 
 
-def sweep_seconds(contest: dict, size: int, episodes: int) -> float:
+def episode_lengths(run_dir: Path) -> list[int]:
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return [int(row["length"]) for row in csv.DictReader(f)]
+
+
+def group_rounds(members: list[list[int]], lockstep_episodes: bool) -> int:
+    """Env-step calls of one group: its members' episode lengths, stepped side by side.
+
+    In lockstep (PG: every member's next episode starts after the group's update) each
+    episode takes as many rounds as its longest member's; otherwise (DQN) a round
+    steps every member that has steps left.
+    """
+    if lockstep_episodes:
+        return sum(max(lengths) for lengths in zip(*members, strict=True))
+    return max(sum(lengths) for lengths in members)
+
+
+def busiest_calls(sweep_dir: Path, lockstep_episodes: bool) -> dict:
+    """The env steps of the sweep's runs and the env-step calls of its busiest process (see the module's doc)."""
+    manifests = sorted((sweep_dir / ".population").glob("*.json"))
+    if manifests:
+        groups = [[Path(member["run_dir"]) for member in group]
+                  for manifest in manifests for group in json.loads(manifest.read_text())["groups"]]
+    else:
+        groups = [[run_dir.parent] for run_dir in sweep_dir.glob("*/metrics.csv")]
+    lengths = [[episode_lengths(run_dir) for run_dir in group] for group in groups]
+    steps = sum(sum(member) for group in lengths for member in group)
+    if not manifests:  # one run per process: the workers share the sweep's steps, at best evenly
+        return {"env_steps": steps, "busiest_calls": steps / WORKERS}
+    return {"env_steps": steps, "busiest_calls": max(group_rounds(group, lockstep_episodes) for group in lengths)}
+
+
+def sweep_seconds(contest: dict, size: int, episodes: int) -> tuple[float, dict]:
     with tempfile.TemporaryDirectory() as sweep_dir:
         command = [
             sys.executable, str(ROOT / "train.py"), "-m", *contest["sweep"],
             f"episodes={episodes}", "progress=false", "checkpoint_every=0", "hydra/launcher=joblib",
-            "hydra.launcher.n_jobs=2", f"population.size={size}", f"hydra.sweep.dir={sweep_dir}",
+            f"hydra.launcher.n_jobs={WORKERS}", f"population.size={size}", f"hydra.sweep.dir={sweep_dir}",
         ]
         start = time.perf_counter()
         subprocess.run(command, check=True, capture_output=True, env={**os.environ, "RL_WARNINGS": "False"})
         elapsed = time.perf_counter() - start
         if len(list(Path(sweep_dir).glob("*/summary.json"))) != contest["runs"]:
             raise RuntimeError(f"population.size={size}: not every run finished")
-        return elapsed
+        return elapsed, busiest_calls(Path(sweep_dir), contest["lockstep_episodes"])
 
 
 def label(size: int) -> str:
@@ -69,14 +111,17 @@ def run_contest(name: str, episodes: int | None = None, repeats: int = 1) -> dic
     contest = CONTESTS[name]
     episodes = episodes or contest["episodes"]
     samples = {label(size): [] for size in contest["sizes"]}
+    calls = {}  # the same every round: same command, same metrics
     for round_ in range(repeats):
         sizes = contest["sizes"] if round_ % 2 == 0 else list(reversed(contest["sizes"]))
         for size in sizes:
-            samples[label(size)].append(sweep_seconds(contest, size, episodes))
-            print(f"{name} round {round_ + 1}: {label(size)} {samples[label(size)][-1]:.1f} s", flush=True)
-    baseline = statistics.median(samples[label(1)])
+            seconds, calls[label(size)] = sweep_seconds(contest, size, episodes)
+            samples[label(size)].append(seconds)
+            print(f"{name} round {round_ + 1}: {label(size)} {seconds:.1f} s", flush=True)
+    baseline, baseline_calls = statistics.median(samples[label(1)]), calls[label(1)]["busiest_calls"]
     rows = [
-        {"contest": key, "seconds": statistics.median(values), "speedup": baseline / statistics.median(values)}
+        {"contest": key, "seconds": statistics.median(values), "speedup": baseline / statistics.median(values),
+         **calls[key], "call_ratio": baseline_calls / calls[key]["busiest_calls"]}
         for key, values in samples.items()
     ]
     return {"title": contest["title"], "episodes": episodes, "samples": samples, "rows": rows}
@@ -92,9 +137,11 @@ def main(argv=None) -> None:
     results = json.loads(args.out.read_text()) if args.out.exists() and args.contest != "all" else {}
     for name in CONTESTS if args.contest == "all" else [args.contest]:
         results[name] = result = run_contest(name, args.episodes, args.repeats)
-        print(f"\n| {result['title']}, {result['episodes']} episodes, 2 joblib workers | seconds | speedup |\n|---|---|---|")
+        print(f"\n| {result['title']}, {result['episodes']} episodes, {WORKERS} joblib workers | seconds | speedup "
+              "| env-step calls of the busiest process | call ratio |\n|---|---|---|---|---|")
         for row in result["rows"]:
-            print(f"| {row['contest']} | {row['seconds']:.1f} | {row['speedup']:.2f} |")
+            print(f"| {row['contest']} | {row['seconds']:.1f} | {row['speedup']:.2f} | {row['busiest_calls']:,.0f} "
+                  f"| {row['call_ratio']:.2f} |")
     args.out.write_text(json.dumps(results, indent=2) + "\n")
 
 

@@ -39,8 +39,31 @@ def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypa
     for name, contest in population.CONTESTS.items():
         rows = results[name]["rows"]
         assert [row["contest"] for row in rows] == [population.label(size) for size in contest["sizes"]]
-        assert rows[0]["speedup"] == 1.0
+        assert rows[0]["speedup"] == 1.0 and rows[0]["call_ratio"] == 1.0
         assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)
+        # Every contender trains the same runs (same metrics), grouped its own way.
+        assert len({row["env_steps"] for row in rows}) == 1
+        # A group of 4 or more steps its members side by side: far fewer calls than a worker's share of runs.
+        assert all(row["call_ratio"] > 1.5 for row in rows[1:])
+
+
+def test_population_benchmark_counts_the_busiest_processs_env_step_calls(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import population
+
+    lengths = {"a": [10, 30], "b": [20, 5], "c": [7, 7]}
+    for name, episodes in lengths.items():
+        (tmp_path / name).mkdir()
+        rows = "".join(f"{e},{n}\n" for e, n in enumerate(episodes, 1))
+        (tmp_path / name / "metrics.csv").write_text("episode,length\n" + rows)
+    # One run per process: 79 steps, shared by the two workers.
+    assert population.busiest_calls(tmp_path, lockstep_episodes=True) == {"env_steps": 79, "busiest_calls": 39.5}
+    (tmp_path / ".population").mkdir()
+    groups = [[{"run_dir": str(tmp_path / "a")}, {"run_dir": str(tmp_path / "b")}], [{"run_dir": str(tmp_path / "c")}]]
+    (tmp_path / ".population" / "batch-0-1.json").write_text(json.dumps({"groups": groups}))
+    # Lockstep episodes: a and b take max(10, 20) + max(30, 5) rounds; otherwise as many as a's 40 steps.
+    assert population.busiest_calls(tmp_path, lockstep_episodes=True) == {"env_steps": 79, "busiest_calls": 50}
+    assert population.busiest_calls(tmp_path, lockstep_episodes=False) == {"env_steps": 79, "busiest_calls": 40}
 
 
 def test_cartpole_slots_benchmark_times_each_way_for_each_size(monkeypatch, capsys):
