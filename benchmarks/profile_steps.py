@@ -2,9 +2,16 @@
 
     python benchmarks/profile_steps.py            # CartPole, DPG and Delightful DQN
     python benchmarks/profile_steps.py --episodes 100 --dqn-episodes 100
+    python benchmarks/profile_steps.py --group pg  # a population group against its first member alone
 
 Each component is timed by wrapping the function that does it (perf_counter around
 every call); "other" is the rest of the run (the loop itself, bookkeeping).
+
+``--group`` profiles a group of one of ``benchmarks/population.py``'s sweeps (``pg``:
+its busiest, DPG with the four smallest etas x 2 seeds, 1000 episodes; ``dqn``:
+Delightful DQN, seeds 0-3, 300 episodes), trained as one population in this process,
+and its first member trained alone, per env-step call: a round of the group (its
+members stepped side by side; :func:`population.group_rounds`) or a step of the run alone.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import argparse
 import functools
 import os
 import sys
+import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -24,9 +32,11 @@ os.environ.setdefault("RL_WARNINGS", "False")
 import gymnasium  # noqa: E402
 import torch  # noqa: E402
 
-from throughput import pipeline  # noqa: E402
+import population  # noqa: E402
+from throughput import job_config, pipeline  # noqa: E402
 from torchrl_delight.objectives import dqn, reinforce  # noqa: E402
 from torchrl_delight.study import collectors, replay, runlog  # noqa: E402
+from torchrl_delight.study.app import run_population  # noqa: E402
 from torchrl_delight.study.collectors import episodes  # noqa: E402
 from torchrl_delight.study.envs import slots  # noqa: E402
 from torchrl_delight.study.trainers import optim  # noqa: E402
@@ -82,26 +92,63 @@ def instrument() -> None:
     collectors.FastEpisodeCollector.collect = collect
 
 
+# A group of each of benchmarks/population.py's sweeps (PG's busiest): overrides, (seed, eta) members, budget.
+GROUPS = {
+    "pg": (["method=dpg"], [(seed, eta) for eta in (0.01, 0.1, 0.3, 1) for seed in (0, 1)], 1000),
+    "dqn": (["method=delight_dqn"], [(seed, 1.0) for seed in range(4)], 300),
+}
+
+
+def report(title: str, calls: int, seconds: float, unit: str = "step") -> None:
+    """SPENT's components per env-step call (``unit``) and as shares of ``seconds``."""
+    print(f"\n{title}: {calls} env-step calls in {seconds:.2f} s = {calls / seconds:.0f} calls/s")
+    print(f"{'component':45s} {'us/' + unit:>9s} {'share':>6s}")
+    for label, spent in sorted(SPENT.items(), key=lambda item: -item[1]):
+        if label != "env.reset":
+            print(f"{label:45s} {spent / calls * 1e6:9.1f} {spent / seconds:6.1%}")
+    other = seconds - sum(v for k, v in SPENT.items())
+    print(f"{'other (loop, env.reset, bookkeeping)':45s} {other / calls * 1e6:9.1f} {other / seconds:6.1%}")
+
+
 def profile(overrides: list[str]) -> None:
     SPENT.clear()
     rows = pipeline(overrides)
-    steps, seconds = int(rows[-1]["env_steps"]), float(rows[-1]["wall_seconds"])
-    print(f"\n{' '.join(overrides)}: {steps} env steps in {seconds:.2f} s = {steps / seconds:.0f} steps/s")
-    print(f"{'component':45s} {'us/step':>8s} {'share':>6s}")
-    for label, spent in sorted(SPENT.items(), key=lambda item: -item[1]):
-        if label != "env.reset":
-            print(f"{label:45s} {spent / steps * 1e6:8.1f} {spent / seconds:6.1%}")
-    other = seconds - sum(v for k, v in SPENT.items())
-    print(f"{'other (loop, env.reset, bookkeeping)':45s} {other / steps * 1e6:8.1f} {other / seconds:6.1%}")
+    report(" ".join(overrides), int(rows[-1]["env_steps"]), float(rows[-1]["wall_seconds"]))
+
+
+def profile_group(name: str, episodes: int | None = None) -> None:
+    """The group ``GROUPS[name]`` trained as one population, then its first member alone."""
+    overrides, members, budget = GROUPS[name]
+    with tempfile.TemporaryDirectory() as root:  # first-call costs (Numba's cache, torch's kernels) on neither side
+        run_population([job_config([*overrides, "episodes=1"])], [Path(root) / "warm-up"])
+    overrides = [*overrides, f"episodes={episodes or budget}"]
+    for group in (members, members[:1]):
+        SPENT.clear()
+        cfgs = [job_config([*overrides, f"seed={seed}", f"eta={eta}"]) for seed, eta in group]
+        with tempfile.TemporaryDirectory() as root:
+            run_dirs = [Path(root) / f"member-{k}" for k in range(len(group))]
+            start = time.perf_counter()
+            run_population(cfgs, run_dirs)
+            seconds = time.perf_counter() - start
+            lengths = [population.episode_lengths(run_dir) for run_dir in run_dirs]
+        rounds = population.group_rounds(lengths, lockstep_episodes=name == "pg")
+        who = ", ".join(f"seed={seed} eta={eta}" for seed, eta in group)
+        unit = "step" if len(group) == 1 else "round"
+        report(f"{' '.join(overrides)}, {who}: {sum(map(sum, lengths))} env steps", rounds, seconds, unit)
 
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=400, help="DPG episodes")
     parser.add_argument("--dqn-episodes", type=int, default=150, help="Delightful DQN episodes")
+    parser.add_argument("--group", choices=list(GROUPS), help="profile a population group and its first member alone")
+    parser.add_argument("--group-episodes", type=int, default=None, help="the group's budget (default: its sweep's)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     instrument()
+    if args.group:
+        profile_group(args.group, args.group_episodes)
+        return
     profile(["method=dpg", f"episodes={args.episodes}"])
     profile(["method=delight_dqn", f"episodes={args.dqn_episodes}"])
 

@@ -49,11 +49,16 @@ QUICK = {"pg_episodes": 20, "dqn_episodes": 12, "pg16_episodes": 32, "sweep_epis
          "population_episodes": 2}
 
 
-def pipeline(overrides: list[str]) -> list[dict]:
-    """Run train.py's job in-process; returns its metrics rows."""
+def job_config(overrides: list[str]):
+    """The config train.py would give a job with these overrides (no progress bar, no checkpoints)."""
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["progress=false", "checkpoint_every=0", *overrides])
+        return compose(config_name="config", overrides=["progress=false", "checkpoint_every=0", *overrides])
+
+
+def pipeline(overrides: list[str]) -> list[dict]:
+    """Run train.py's job in-process; returns its metrics rows."""
+    cfg = job_config(overrides)
     with tempfile.TemporaryDirectory() as run_dir:
         run(cfg, Path(run_dir))
         return read_metrics(Path(run_dir) / "metrics.csv")

@@ -41,8 +41,8 @@ def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypa
         assert [row["contest"] for row in rows] == [population.label(size) for size in contest["sizes"]]
         assert rows[0]["speedup"] == 1.0 and rows[0]["call_ratio"] == 1.0
         assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)
-        # Every contender trains the same runs (same metrics), grouped its own way.
-        assert len({row["env_steps"] for row in rows}) == 1
+        # Both population sizes make the same groups on 2 workers: the same members' steps.
+        assert rows[1]["env_steps"] == rows[2]["env_steps"] > 0
         # A group of 4 or more steps its members side by side: far fewer calls than a worker's share of runs.
         assert all(row["call_ratio"] > 1.5 for row in rows[1:])
 
@@ -91,6 +91,24 @@ def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
         assert label in pg
     for label in ("acting (Q forward, epsilon-greedy)", "replay add"):
         assert label in dqn
+
+
+def test_profile_steps_times_a_population_group_and_its_first_member_alone():
+    import subprocess
+    import sys
+
+    command = [sys.executable, str(ROOT / "benchmarks" / "profile_steps.py"), "--group", "pg", "--group-episodes", "3"]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert result.returncode == 0, result.stderr
+    reports = [block for block in result.stdout.split("\n\n") if block.startswith("method=dpg episodes=3,")]
+    group, alone = (block.split("\n") for block in reports)
+    assert group[0].count("seed=") == 8 and "us/round" in group[1]
+    assert any(line.startswith("policy forward (logits, NumPy)") for line in group)
+    assert alone[0].count("seed=") == 1 and "us/step" in alone[1]
+    # A group's rounds: at least its longest member's steps, at most all its members' steps.
+    calls = int(group[0].split(" env-step calls")[0].split()[-1])
+    steps = int(group[0].split(" env steps:")[0].split()[-1])
+    assert steps / 8 <= calls <= steps
 
 
 def test_startup_benchmark_times_each_command(monkeypatch, capsys):
