@@ -2,6 +2,7 @@
 
     python benchmarks/throughput.py            # the README's table (about 30 minutes here)
     python benchmarks/throughput.py --quick    # a smoke run with tiny budgets
+    python benchmarks/throughput.py --contests process_dqn --repeats 4 --out dqn.json   # one contest
 
 Contenders run in this one process, alternating, ``--repeats`` times: the pipelines
 in-process against the plain loops, and whole processes (start-up included) of
@@ -11,6 +12,13 @@ population contests (``benchmarks/population.py``: whole sweeps as populations
 against one run per process) run ``--sweep-repeats`` times: they take minutes a
 round. Each figure is the median, each ratio pipeline / baseline (for sweeps,
 baseline seconds / contender seconds). Results go to ``benchmarks/results.json``.
+
+Each side runs first in every other round, so with an odd number of rounds one side
+runs first once more than the other: where the order matters (in one run here the
+whole DQN process that ran second was the faster in each of 3 rounds), an even
+``--repeats`` balances it. ``--contests`` picks contests by their pipeline's name
+(``process_dqn``: train.py's whole DQN process); with it, no population contest runs
+unless ``--population-contests`` names it.
 """
 
 from __future__ import annotations
@@ -161,17 +169,25 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=5, help="rounds of the in-process contests")
     parser.add_argument("--sweep-repeats", type=int, default=3, help="rounds of the multirun contest")
     parser.add_argument("--quick", action="store_true", help="tiny budgets: checks the script, not the speed")
-    parser.add_argument("--population-contests", nargs="*", choices=list(population.CONTESTS),
-                        default=list(population.CONTESTS), help="which population contests to run (default: all)")
+    parser.add_argument("--population-contests", nargs="*", choices=list(population.CONTESTS), default=None,
+                        help="which population contests to run (default: all, none with --contests)")
+    parser.add_argument("--contests", nargs="+", choices=sorted({ours for _, ours, _, _ in CONTESTS}), default=None,
+                        help="only the contests of these pipelines (default: all)")
     parser.add_argument("--out", type=Path, default=HERE / "results.json")
     args = parser.parse_args(argv)
     for flag, value in (("--repeats", args.repeats), ("--sweep-repeats", args.sweep_repeats)):
         if value < 1:
             parser.error(f"{flag} must be at least 1, got {value}")
+    if args.population_contests is None:
+        args.population_contests = list(population.CONTESTS) if args.contests is None else []
     budget = QUICK if args.quick else FULL
     torch.set_num_threads(1)
-    runs = contenders(budget)
-    samples: dict[str, list[float]] = {name: [] for name in [*runs, "sweep_parallel", "sweep_sequential", *PROCESSES]}
+    contests = [contest for contest in CONTESTS if args.contests is None or contest[1] in args.contests]
+    needed = {name for _, ours, base, _ in contests for name in (ours, base)}
+    runs = {name: measure for name, measure in contenders(budget).items() if name in needed}
+    processes = [name for name in PROCESSES if name in needed]
+    sweeps = [name for name in ("sweep_sequential", "sweep_parallel") if name in needed]
+    samples: dict[str, list[float]] = {name: [] for name in [*runs, *sweeps, *processes]}
     with tempfile.TemporaryDirectory() as scratch:
         for repeat in range(max(args.repeats, args.sweep_repeats)):
             flip = (lambda order: order) if repeat % 2 == 0 else (lambda order: order[::-1])
@@ -179,11 +195,11 @@ def main(argv=None) -> dict:
                 for name in flip(list(runs)):
                     samples[name].append(runs[name]())
                     print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
-                for name in flip(list(PROCESSES)):
+                for name in flip(processes):
                     family, ours = PROCESSES[name]
                     samples[name].append(process_rate(budget, family, ours, Path(scratch) / f"{name}-{repeat}"))
                     print(f"repeat {repeat + 1}: {name} {samples[name][-1]:.0f} env steps/s", flush=True)
-            if repeat < args.sweep_repeats:
+            if repeat < args.sweep_repeats and sweeps:
                 for parallel, name in flip([(False, "sweep_sequential"), (True, "sweep_parallel")]):
                     seconds = sweep_seconds(budget, parallel, Path(scratch) / f"{name}-{repeat}")
                     samples[name].append(4 * budget["sweep_episodes"] / seconds)  # whole sweep, episodes/s
@@ -206,7 +222,7 @@ def main(argv=None) -> dict:
              "pipeline": medians[ours], "baseline": medians[base],
              # each repeat's pipeline over the baseline measured next to it: the spread
              "repeat_ratios": [a / b for a, b in zip(samples[ours], samples[base])]}
-            for title, ours, base, target in CONTESTS
+            for title, ours, base, target in contests
         ]
         + [
             {"contest": f"{result['title']}, {result['episodes']} episodes: {row['contest']} / one run per process "

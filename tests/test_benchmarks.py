@@ -27,6 +27,18 @@ def test_throughput_benchmark_quick_run_writes_every_contest(tmp_path, monkeypat
         assert math.isfinite(contest["ratio"]) and contest["ratio"] > 0
 
 
+def test_throughput_benchmark_runs_only_the_contests_asked_for(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import throughput
+
+    out = tmp_path / "results.json"
+    throughput.main(["--quick", "--repeats", "2", "--contests", "process_dqn", "--out", str(out)])
+    results = json.loads(out.read_text())
+    assert [c["contest"] for c in results["contests"]] == [t for t, ours, *_ in throughput.CONTESTS if ours == "process_dqn"]
+    assert set(results["samples"]) == {"process_dqn", "process_plain_dqn"} and results["populations"] == {}
+    assert all(len(values) == 2 for values in results["samples"].values())
+
+
 @pytest.mark.slow
 def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
