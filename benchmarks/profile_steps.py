@@ -92,10 +92,11 @@ def instrument() -> None:
     collectors.FastEpisodeCollector.collect = collect
 
 
-# A group of each of benchmarks/population.py's sweeps (PG's busiest): overrides, (seed, eta) members, budget.
+# A group of each of benchmarks/population.py's sweeps (PG's busiest): overrides, (seed, eta) members.
+# Its budget and how its members are stepped are the sweep's (population.CONTESTS).
 GROUPS = {
-    "pg": (["method=dpg"], [(seed, eta) for eta in (0.01, 0.1, 0.3, 1) for seed in (0, 1)], 1000),
-    "dqn": (["method=delight_dqn"], [(seed, 1.0) for seed in range(4)], 300),
+    "pg": (["method=dpg"], [(seed, eta) for eta in (0.01, 0.1, 0.3, 1) for seed in (0, 1)]),
+    "dqn": (["method=delight_dqn"], [(seed, 1.0) for seed in range(4)]),
 }
 
 
@@ -118,10 +119,11 @@ def profile(overrides: list[str]) -> None:
 
 def profile_group(name: str, episodes: int | None = None) -> None:
     """The group ``GROUPS[name]`` trained as one population, then its first member alone."""
-    overrides, members, budget = GROUPS[name]
+    overrides, members = GROUPS[name]
+    sweep = population.CONTESTS[name]
     with tempfile.TemporaryDirectory() as root:  # first-call costs (Numba's cache, torch's kernels) on neither side
         run_population([job_config([*overrides, "episodes=1"])], [Path(root) / "warm-up"])
-    overrides = [*overrides, f"episodes={episodes or budget}"]
+    overrides = [*overrides, f"episodes={episodes or sweep['episodes']}"]
     for group in (members, members[:1]):
         SPENT.clear()
         cfgs = [job_config([*overrides, f"seed={seed}", f"eta={eta}"]) for seed, eta in group]
@@ -131,7 +133,7 @@ def profile_group(name: str, episodes: int | None = None) -> None:
             run_population(cfgs, run_dirs)
             seconds = time.perf_counter() - start
             lengths = [population.episode_lengths(run_dir) for run_dir in run_dirs]
-        rounds = population.group_rounds(lengths, lockstep_episodes=name == "pg")
+        rounds = population.group_rounds(lengths, lockstep_episodes=sweep["lockstep_episodes"])
         who = ", ".join(f"seed={seed} eta={eta}" for seed, eta in group)
         unit = "step" if len(group) == 1 else "round"
         report(f"{' '.join(overrides)}, {who}: {sum(map(sum, lengths))} env steps", rounds, seconds, unit)
