@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import sys
 from pathlib import Path
 
@@ -98,19 +99,15 @@ def _train_todo(cfgs, run_dirs, actions, todo, summaries) -> None:
             _report(summary, run_dirs[i])
 
 
+# Each method family's training loop, ``train(cfgs, run_dirs, tensorboards) -> summaries``:
+# its module under study/trainers/ and its name there (imported when a run needs it).
+TRAINERS = {"pg": ("pg", "train_pg"), "dqn": ("dqn", "train_dqn"), "ppo": ("ppo", "train_ppo")}
+
+
 def _trainer(family: str):
-    """The training loop of a method family: ``train(cfgs, run_dirs, tensorboards) -> summaries``."""
-    if family == "pg":
-        from torchrl_delight.study.trainers.pg import train_pg
-
-        return train_pg
-    if family == "ppo":
-        from torchrl_delight.study.trainers.ppo import train_ppo
-
-        return train_ppo
-    from torchrl_delight.study.trainers.dqn import train_dqn
-
-    return train_dqn
+    """The training loop of a method family (one of :data:`TRAINERS`)."""
+    module, name = TRAINERS[family]
+    return getattr(importlib.import_module(f"torchrl_delight.study.trainers.{module}"), name)
 
 
 def _report(summary: dict, run_dir: Path) -> None:

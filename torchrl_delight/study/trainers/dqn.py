@@ -12,11 +12,9 @@ from torchrl_delight.study.collectors import EpsilonGreedy, FastTransitionRunner
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import make_q_network, q_module
 from torchrl_delight.study.replay import make_buffer
+from torchrl_delight.study.trainers.harness import Harness
 from torchrl_delight.study.trainers.losses import make_dqn_loss
-from torchrl_delight.study.trainers.members import MemberState
-from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads
-from torchrl_delight.study.trainers.runbook import RunBook, columns_for
-from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
+from torchrl_delight.study.trainers.optim import clear_grads
 
 LOSS_COLUMNS = ["loss", "td_error_abs_mean", "epsilon", "updates"]
 
@@ -32,6 +30,13 @@ def make_runner(cfgs: list[DictConfig], policy: EpsilonGreedy):
         (cfg,) = cfgs  # solo runs only (checked with the config)
         return TorchRLTransitionRunner(cfg.env.id, policy, cfg.env.reward_shaping, cfg.seed)
     return FastTransitionRunner(first.env.id, first.env.reward_shaping, [cfg.seed for cfg in cfgs])
+
+
+def make_replay(cfgs: list[DictConfig], task: dict):
+    """Each member's own replay buffer (uniform, or prioritized with ``buffer.alpha`` and ``buffer.beta``)."""
+    buffer = cfgs[0].buffer
+    seeds = [cfg.seed for cfg in cfgs]
+    return make_buffer(buffer.size, task["observation_size"], seeds, buffer.prioritized, buffer.alpha, buffer.beta)
 
 
 def copy_target(loss, k: int) -> None:
@@ -106,47 +111,33 @@ class Learner:
 
 
 def train_dqn(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -> list[dict]:
-    first = cfgs[0]
-    seed_everything(first.seed, first.threads)
-    task, method = describe(first.env.id), first.method
-    seeds = [cfg.seed for cfg in cfgs]
+    harness = Harness(cfgs, run_dirs, tensorboards)  # threads and seeds first
+    first, method, seeds = cfgs[0], cfgs[0].method, harness.seeds
+    task = describe(first.env.id)
     q_network = make_q_network(task["observation_size"], task["n_actions"], first.env.hidden, seeds)
     loss = make_dqn_loss(cfgs, q_network)
-    optimizer = MemberAdam([(loss.parameters(), first.env.lr_policy)], len(cfgs), fused=first.optim.fused)
-    replay = make_buffer(
-        first.buffer.size, task["observation_size"], seeds, first.buffer.prioritized, first.buffer.alpha, first.buffer.beta
-    )
+    optimizer = harness.adam((loss.parameters(), first.env.lr_policy))
+    replay = make_replay(cfgs, task)
     policy = EpsilonGreedy(q_module(q_network).acting_forward(), task["n_actions"], seeds)
     runner = make_runner(cfgs, policy)
     learner = Learner(loss, optimizer, replay, first.buffer.batch_size, method.learning_starts, method.diagnostics_every)
     tensors = [*loss.value_network_params.values(True, True), *loss.target_value_network_params.values(True, True)]
-    books = [
-        RunBook(cfg, run_dir, columns_for(LOSS_COLUMNS),
-                {"member": MemberState(k, tensors, optimizer, runner=runner, replay=replay, policy=policy)})
-        for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
-    ]
-    for k, book in enumerate(books):  # restores each member from its checkpoint when resuming
-        book.open(tensorboards[k] if tensorboards else None, progress=k == 0)
+    books = harness.open(LOSS_COLUMNS, tensors, optimizer, runner=runner, replay=replay, policy=policy)
     for k, book in enumerate(books):
         policy.epsilon[k] = epsilon_at(method.epsilon, book.episode)
 
-    with fewer_gc_pauses():
-        while not all(book.done for book in books):
-            stepping = [not book.done for book in books]
-            ended = runner.step(policy, replay, stepping)
-            learner.step(stepping)
-            for k, (book, stats) in enumerate(zip(books, ended)):
-                if stats is None:
-                    continue
-                previous = book.episode
-                book.log_episode(stats, {**learner.episode_means(k), "epsilon": policy.epsilon[k]})
-                learner.reset_episode(k)
-                policy.epsilon[k] = epsilon_at(method.epsilon, book.episode)
-                if book.episode % method.target_update_episodes == 0:
-                    copy_target(loss, k)
-                book.save_if_due(previous)
-    runner.close()
-    return [book.finish() for book in books]
+    for stepping in harness.iterations():  # one env step of every member whose run is not done
+        ended = runner.step(policy, replay, stepping)
+        learner.step(stepping)
+        for k, (book, stats) in enumerate(zip(books, ended)):
+            if stats is None:
+                continue
+            book.log_episode(stats, {**learner.episode_means(k), "epsilon": policy.epsilon[k]})
+            learner.reset_episode(k)
+            policy.epsilon[k] = epsilon_at(method.epsilon, book.episode)
+            if book.episode % method.target_update_episodes == 0:
+                copy_target(loss, k)
+    return harness.finish(runner)
 
 
 __all__ = ["train_dqn"]

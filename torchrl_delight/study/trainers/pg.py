@@ -10,11 +10,9 @@ from omegaconf import DictConfig
 from torchrl_delight.study.collectors import FastEpisodeCollector, TanhNormalActions, TorchRLEpisodeCollector
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy
+from torchrl_delight.study.trainers.harness import Harness
 from torchrl_delight.study.trainers.losses import make_pg_loss
-from torchrl_delight.study.trainers.members import MemberState
-from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads
-from torchrl_delight.study.trainers.runbook import RunBook, columns_for
-from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
+from torchrl_delight.study.trainers.optim import clear_grads
 
 # Beside the base columns: the losses, and how often a continuous policy's surprisal was negative or clipped.
 COLUMNS = ["loss_actor", "loss_value", "surprisal_negative_fraction", "surprisal_clipped_fraction"]
@@ -43,38 +41,23 @@ def update(loss, optimizer, batch, active: list[bool]) -> list[dict]:
 
 
 def train_pg(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -> list[dict]:
-    first = cfgs[0]
-    seed_everything(first.seed, first.threads)
+    harness = Harness(cfgs, run_dirs, tensorboards)  # threads and seeds first
+    first, seeds = cfgs[0], harness.seeds
     task = describe(first.env.id)
-    seeds = [cfg.seed for cfg in cfgs]
     actor = make_policy(task, first.env.hidden, seeds)
     critic = make_critic(task["observation_size"], first.env.hidden, seeds)
     loss = make_pg_loss(cfgs, actor, critic, task)
-    optimizer = MemberAdam(
-        [(actor.parameters(), first.env.lr_policy), (critic.parameters(), first.env.lr_value)], len(cfgs), fused=first.optim.fused
-    )
+    optimizer = harness.adam((actor.parameters(), first.env.lr_policy), (critic.parameters(), first.env.lr_value))
     collector = make_collector(cfgs, actor, task)
-    params = [*actor.parameters(), *critic.parameters()]
-    books = [
-        RunBook(cfg, run_dir, columns_for(COLUMNS), {"member": MemberState(k, params, optimizer, collector=collector)})
-        for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
-    ]
-    for k, book in enumerate(books):  # restores each member from its checkpoint when resuming
-        book.open(tensorboards[k] if tensorboards else None, progress=k == 0)
+    books = harness.open(COLUMNS, [*actor.parameters(), *critic.parameters()], optimizer, collector=collector)
 
-    with fewer_gc_pauses():
-        while not all(book.done for book in books):
-            # The last batch may be smaller, so that every episode trained on is logged.
-            counts = [int(min(cfg.episodes_per_batch, book.episodes_left())) for cfg, book in zip(cfgs, books)]
-            batch, stats = collector.collect(counts)
-            diagnostics = update(loss, optimizer, batch, [n > 0 for n in counts])
-            for book, member_stats, member_diagnostics in zip(books, stats, diagnostics):
-                previous = book.episode
-                for episode in member_stats:
-                    book.log_episode(episode, member_diagnostics)
-                book.save_if_due(previous)
-    collector.close()
-    return [book.finish() for book in books]
+    for active in harness.iterations():  # until every member's run is done
+        # The last batch may be smaller, so that every episode trained on is logged.
+        counts = [int(min(cfg.episodes_per_batch, book.episodes_left())) for cfg, book in zip(cfgs, books)]
+        batch, stats = collector.collect(counts)
+        diagnostics = update(loss, optimizer, batch, active)
+        harness.log(stats, diagnostics)
+    return harness.finish(collector)
 
 
 __all__ = ["train_pg"]

@@ -14,13 +14,12 @@ from torchrl_delight.study.collectors.rollouts import RolloutCollector
 from torchrl_delight.study.config import budget
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy
+from torchrl_delight.study.trainers.harness import Harness
 from torchrl_delight.study.trainers.losses import make_ppo_loss
-from torchrl_delight.study.trainers.members import MemberState
-from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads, clip_member_grad_norms
-from torchrl_delight.study.trainers.runbook import RunBook, columns_for
-from torchrl_delight.study.trainers.runtime import fewer_gc_pauses, seed_everything
+from torchrl_delight.study.trainers.optim import clear_grads, clip_member_grad_norms
 
-COLUMNS = ["loss_objective", "loss_critic"]
+# The loss's outputs PPO minimises (summed) and logs: the clipped surrogate's and the critic's.
+PPO_TERMS = ("loss_objective", "loss_critic")
 # A member's minibatch order comes from its own stream: seed + this.
 MINIBATCH_SEED_OFFSET = 104_729
 
@@ -41,12 +40,26 @@ class MinibatchOrder:
         self._rngs[k].bit_generator.state = state
 
 
-def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, active: list[bool]) -> list[dict]:
-    """``method.epochs`` passes over each member's rollout in minibatches; each member's mean losses."""
+def make_collector(cfgs: list[DictConfig], actor, task: dict) -> RolloutCollector:
+    """Fixed-length rollouts of ``method.rollout_steps`` steps, for every member at once."""
+    first = cfgs[0]
+    actions = TanhNormalActions(task["action_low"], task["action_high"]) if task["n_actions"] is None else None
+    seeds = [cfg.seed for cfg in cfgs]
+    return RolloutCollector(first.env.id, acting_policy(actor), seeds, int(first.method.rollout_steps), actions)
+
+
+def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, active: list[bool],
+           terms=PPO_TERMS, logged=()) -> list[dict]:
+    """``method.epochs`` passes over each member's rollout in minibatches; each member's mean losses.
+
+    Minimises the sum of the loss's output ``terms`` (each member's minibatch mean of
+    each); those and the ``logged`` outputs are each member's means over the update.
+    """
     params = [p for group in optimizer.param_groups for p in group["params"]]
-    steps = batch.shape[1]
+    members, steps = batch.shape[0], batch.shape[1]
     size = int(method.minibatch_size)
-    sums = torch.zeros(2, batch.shape[0])
+    keys = [*terms, *logged]
+    sums = torch.zeros(len(keys), members)
     count = 0
     with torch.no_grad():  # the behaviour policy's log-probabilities, which the ratio divides by
         behaviour = loss.actor_network.get_dist(batch.clone(False)).log_prob(batch.get(loss.tensor_keys.action))
@@ -56,19 +69,25 @@ def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, ac
             loss.value_estimator(batch)  # GAE on the whole rollout, each epoch (as TorchRL's example)
         order_k = order.permutations(steps)
         for start in range(0, steps - size + 1, size):
-            index = order_k[:, start : start + size]
-            minibatch = _gather(batch, index)
+            minibatch = _gather(batch, order_k[:, start : start + size])
             out = loss(minibatch)
-            objective = out["loss_objective"].reshape(batch.shape[0], -1).mean(1)
-            critic = out["loss_critic"].reshape(batch.shape[0], -1).mean(1)
+            means = [out[key].reshape(members, -1).mean(1) for key in keys]  # [K] each
             clear_grads(optimizer)
-            (objective.sum() + critic.sum()).backward()
+            total(means[: len(terms)]).backward()
             clip_member_grad_norms(params, float(method.max_grad_norm))
             optimizer.step(active)
-            sums += torch.stack([objective.detach(), critic.detach()])
+            sums += torch.stack([mean.detach() for mean in means])
             count += 1
-    means = (sums / max(count, 1)).tolist()
-    return [{"loss_objective": means[0][k], "loss_critic": means[1][k]} for k in range(batch.shape[0])]
+    columns = (sums / max(count, 1)).tolist()
+    return [{key: column[k] for key, column in zip(keys, columns)} for k in range(members)]
+
+
+def total(terms: list[torch.Tensor]) -> torch.Tensor:
+    """The sum over members of every term (what one backward pass differentiates)."""
+    loss = terms[0].sum()
+    for term in terms[1:]:
+        loss = loss + term.sum()
+    return loss
 
 
 def _gather(batch, index: torch.Tensor):
@@ -77,47 +96,34 @@ def _gather(batch, index: torch.Tensor):
     return batch[members, index]
 
 
-def train_ppo(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -> list[dict]:
-    first, method = cfgs[0], cfgs[0].method
-    seed_everything(first.seed, first.threads)
+def train_ppo(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None,
+              make_loss=make_ppo_loss, terms=PPO_TERMS, logged=()) -> list[dict]:
+    """PPO's loop; an arm that differs from PPO in its loss alone passes its own ``make_loss(cfgs, actor, critic)``,
+    the output keys it minimises (``terms``: its actor term's and the critic's) and any others it logs."""
+    harness = Harness(cfgs, run_dirs, tensorboards)  # threads and seeds first
+    first, method, seeds = cfgs[0], cfgs[0].method, harness.seeds
     task = describe(first.env.id)
-    seeds = [cfg.seed for cfg in cfgs]
     actor = make_policy(task, first.env.hidden, seeds)
     critic = make_critic(task["observation_size"], first.env.hidden, seeds)
-    loss = make_ppo_loss(cfgs, actor, critic)
-    optimizer = MemberAdam([(actor.parameters(), method.lr), (critic.parameters(), method.lr)], len(cfgs), fused=first.optim.fused)
-    actions = TanhNormalActions(task["action_low"], task["action_high"]) if task["n_actions"] is None else None
-    collector = RolloutCollector(first.env.id, acting_policy(actor), seeds, int(method.rollout_steps), actions)
+    loss = make_loss(cfgs, actor, critic)
+    optimizer = harness.adam((actor.parameters(), method.lr), (critic.parameters(), method.lr))
+    collector = make_collector(cfgs, actor, task)
     order = MinibatchOrder(seeds)
     params = [*actor.parameters(), *critic.parameters()]
-    books = [
-        RunBook(cfg, run_dir, columns_for(COLUMNS), {"member": MemberState(k, params, optimizer, collector=collector, order=order)})
-        for k, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs))
-    ]
-    for k, book in enumerate(books):
-        book.open(tensorboards[k] if tensorboards else None, progress=k == 0)
+    books = harness.open([*terms, *logged], params, optimizer, collector=collector, order=order)
     step_budget = budget(first)[1]
 
     def active(k: int) -> bool:
         over_steps = step_budget is not None and collector.steps_taken[k] >= step_budget
         return not (books[k].done or over_steps)
 
-    with fewer_gc_pauses():
-        while any(active(k) for k in range(len(books))):
-            flags = [active(k) for k in range(len(books))]
-            if method.anneal_lr and step_budget is not None:  # linear to 0 over the step budget, as TorchRL's example
-                optimizer.lr_scale = 1.0 - min(collector.steps_taken) / step_budget
-            batch, finished = collector.collect()
-            diagnostics = update(loss, optimizer, batch, order, method, flags)
-            for k, book in enumerate(books):
-                if not flags[k]:
-                    continue
-                previous = book.episode
-                for episode in finished[k]:
-                    book.log_episode(episode, diagnostics[k])
-                book.save_if_due(previous)
-    collector.close()
-    return [book.finish() for book in books]
+    for flags in harness.iterations(active):  # one rollout of every member, trained on by those still active
+        if method.anneal_lr and step_budget is not None:  # linear to 0 over the step budget, as TorchRL's example
+            optimizer.lr_scale = 1.0 - min(collector.steps_taken) / step_budget
+        batch, finished = collector.collect()
+        diagnostics = update(loss, optimizer, batch, order, method, flags, terms, logged)
+        harness.log(finished, diagnostics, flags)
+    return harness.finish(collector)
 
 
 __all__ = ["train_ppo"]

@@ -140,4 +140,5 @@ class RunBook:
 
 
 def columns_for(extra: list[str]) -> list[str]:
-    return [*BASE_COLUMNS, *extra, "wall_seconds"]
+    """A run's metrics columns: the base ones, then ``extra``'s others, then ``wall_seconds``."""
+    return [*BASE_COLUMNS, *(column for column in extra if column not in BASE_COLUMNS), "wall_seconds"]
