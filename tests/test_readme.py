@@ -1,10 +1,12 @@
-"""The README's code examples run as written."""
+"""The README's code examples run as written; the README and docs/ stay short and their links resolve."""
 
 import re
 
 import pytest
 
 from training import ROOT
+
+PAGES = ["README.md", *sorted(str(path.relative_to(ROOT)) for path in (ROOT / "docs").glob("*.md"))]
 
 
 def readme_examples():
@@ -23,3 +25,39 @@ def test_readme_example_runs(index):
     exec(compile(readme_examples()[index], f"README.md example {index}", "exec"), namespace)
     out = namespace["out"]
     assert all(value.isfinite().all() for value in out.values())
+
+
+def test_readme_is_short():
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 250
+
+
+def test_readme_gives_the_install_and_both_test_commands():
+    text = (ROOT / "README.md").read_text()
+    for command in (
+        'pip install -e ".[test]" -c constraints.txt',
+        'python -m pytest -n 2 -m "not slow"',
+        "python -m pytest -n 2 --durations=20",
+    ):
+        assert command in text, command
+
+
+def anchors(path):
+    """GitHub's anchors for a page's headings: lower case, punctuation dropped, spaces as hyphens."""
+    text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
+    headings = re.findall(r"^#{1,6} +(.+?) *$", text, flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-") for heading in headings}
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_links_resolve(page):
+    path = ROOT / page
+    text = re.sub(r"```.*?```", "", path.read_text(), flags=re.S)
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+:", target):
+            continue  # a web address
+        file, _, anchor = target.partition("#")
+        linked = (path.parent / file).resolve() if file else path
+        if not linked.exists() or (anchor and linked.suffix == ".md" and anchor not in anchors(linked)):
+            broken.append(target)
+    assert not broken, f"{page}: {broken}"
