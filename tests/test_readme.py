@@ -19,6 +19,7 @@ def test_readme_has_both_loss_examples():
     assert any("DelightReinforceLoss" in e for e in examples) and any("DelightDQNLoss" in e for e in examples)
 
 
+@pytest.mark.slow  # each example trains for a while (200 REINFORCE episodes; 4,000 DQN frames)
 @pytest.mark.parametrize("index", range(len(readme_examples())))
 def test_readme_example_runs(index):
     namespace = {}
