@@ -15,7 +15,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from torchrl_delight.study.envs import REWARD_SHAPINGS, describe, needs_mujoco
+from torchrl_delight.study.envs import REWARD_SHAPINGS, describe, needs_dmc, needs_mujoco
 from torchrl_delight.arguments import ENTROPY_BONUSES, GATE_KINDS, SURPRISAL_PAIRINGS, TEMPERATURES, is_real_number
 from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
 
@@ -37,6 +37,7 @@ EXTRA_MODULES = {
     "slurm": "hydra_plugins.hydra_submitit_launcher",
     "optuna": "hydra_plugins.hydra_optuna_sweeper",
     "mujoco": "mujoco",
+    "dmc": "dm_control",
 }
 # Hydra config-group choices that come from a plugin of an extra.
 PLUGIN_CHOICES = {
@@ -194,6 +195,8 @@ def validate(cfg: DictConfig) -> None:
 
     if needs_mujoco(env.id):
         require("mujoco", f"env.id={env.id!r}")
+    if needs_dmc(env.id):
+        require("dmc", f"env.id={env.id!r}")
     task = _task(env.id)
     if task["n_actions"] is None and task["action_size"] is None:
         raise ConfigError(
@@ -204,7 +207,7 @@ def validate(cfg: DictConfig) -> None:
     elif method.family == "ppo":
         raise ConfigError(
             f"method={method.name} is not allowed on env.id={env.id!r}: PPO is configured for the continuous tasks "
-            "only (pendulum, lunarlander_continuous and the MuJoCo ones); use dpg or reinforce"
+            "only (pendulum, lunarlander_continuous, the MuJoCo and DM Control ones); use dpg or reinforce"
         )
 
 

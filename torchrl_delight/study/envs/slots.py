@@ -16,7 +16,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from torchrl_delight.study.envs.tasks import env_rng_state, make_gym_env, set_env_rng_state
+from torchrl_delight.study.envs.tasks import (
+    env_episode_state, env_rng_state, make_gym_env, set_env_episode_state, set_env_rng_state,
+)
 
 
 def slot_index(slots: np.ndarray, n_slots: int) -> np.ndarray | slice:
@@ -58,6 +60,16 @@ class GymSlots:
     def set_rng_state(self, slot: int, state: dict) -> None:
         self.envs[slot].reset(seed=0)  # creates the RNG, then it is overwritten
         set_env_rng_state(self.envs[slot], state)
+
+    def episode_state(self, slot: int) -> dict | None:
+        """The slot's episode in progress as plain values, where its env can keep one (a DeepMind
+        Control Suite task); None otherwise, or between episodes."""
+        return env_episode_state(self.envs[slot])
+
+    def set_episode_state(self, slot: int, state: dict) -> np.ndarray:
+        """Continue the slot's episode ``state`` holds (after :meth:`set_rng_state`, which it leaves
+        as it was); returns its current observation (float32, as :meth:`step` gives them)."""
+        return set_env_episode_state(self.envs[slot], state).astype(np.float32)
 
     def close(self) -> None:
         for env in self.envs:
@@ -116,6 +128,10 @@ class CartPoleSlots:
     def set_rng_state(self, slot: int, state: dict) -> None:
         self._rngs[slot], _ = seeding.np_random(0)
         self._rngs[slot].bit_generator.state = state
+
+    def episode_state(self, slot: int) -> None:
+        """No episode in progress is kept (a checkpoint starts the slot's next episode afresh)."""
+        return None
 
     def close(self) -> None:
         pass
@@ -204,6 +220,7 @@ class AcrobotSlots:
 
     rng_state = CartPoleSlots.rng_state
     set_rng_state = CartPoleSlots.set_rng_state
+    episode_state = CartPoleSlots.episode_state
     close = CartPoleSlots.close
 
 

@@ -1,0 +1,13 @@
+# DeepMind Control Suite cartpole-swingup (pip install -e ".[dmc]"): a force on the cart in [-1, 1]; the pole starts
+# hanging down, a smooth reward for swinging it up and balancing it (5 observations).
+# 1,000 steps an episode (the suite's time limit: truncated, never terminated), rewards in
+# [0, 1] a step. HalfCheetah's budget and settings: 1,000,000 steps, learning rates 3e-4, 1e-3.
+name: dmc_cartpole_swingup
+id: dm_control/cartpole-swingup-v0
+episodes: null
+env_steps: 1000000
+gamma: 0.99
+hidden: 256
+lr_policy: 3.0e-4
+lr_value: 1.0e-3
+reward_shaping: none

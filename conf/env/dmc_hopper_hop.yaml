@@ -1,0 +1,13 @@
+# DeepMind Control Suite hopper-hop (pip install -e ".[dmc]"): four torques in [-1, 1]; reward for hopping forward
+# at 2 m/s while upright (15 observations).
+# 1,000 steps an episode (the suite's time limit: truncated, never terminated), rewards in
+# [0, 1] a step. HalfCheetah's budget and settings: 1,000,000 steps, learning rates 3e-4, 1e-3.
+name: dmc_hopper_hop
+id: dm_control/hopper-hop-v0
+episodes: null
+env_steps: 1000000
+gamma: 0.99
+hidden: 256
+lr_policy: 3.0e-4
+lr_value: 1.0e-3
+reward_shaping: none

@@ -1,0 +1,13 @@
+# DeepMind Control Suite walker-walk (pip install -e ".[dmc]"): six torques in [-1, 1]; reward for walking forward
+# at 1 m/s while upright (24 observations).
+# 1,000 steps an episode (the suite's time limit: truncated, never terminated), rewards in
+# [0, 1] a step. HalfCheetah's budget and settings: 1,000,000 steps, learning rates 3e-4, 1e-3.
+name: dmc_walker_walk
+id: dm_control/walker-walk-v0
+episodes: null
+env_steps: 1000000
+gamma: 0.99
+hidden: 256
+lr_policy: 3.0e-4
+lr_value: 1.0e-3
+reward_shaping: none
