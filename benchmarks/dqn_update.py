@@ -1,18 +1,23 @@
 """Cost of one DQN gradient step (forward + backward + Adam), batch 64, 128 units, one thread.
 
-    python benchmarks/dqn_update.py
+    python benchmarks/dqn_update.py                  # every row
+    python benchmarks/dqn_update.py --rows study     # the study's loss against the library's only
 
 The same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it), TorchRL's
 ``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
 ``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam,
-``DelightDQNLoss`` without diagnostics with torch's fused Adam, and train.py's update
-(stacked Q-network, ``group_dims=1``, ``MemberAdam``) for a population of 1 and of 8
-(whose row is per member). Alternated, the order flipped every round, 7 rounds of 500
-updates; prints medians in microseconds and ratios to the first.
+``DelightDQNLoss`` without diagnostics with torch's fused Adam; and train.py's update
+(stacked Q-network, ``group_dims=1``, ``MemberAdam``, no diagnostics, a batch from the
+study's replay) for a population of 1 and of 8 (whose rows are per member), once with
+the study's loss (``StudyDQNLoss``, what train.py builds) and once with the library's
+``DelightDQNLoss`` with the same settings. Alternated, the order flipped every round, 7
+rounds of 500 updates; prints medians in microseconds, ratios to the first row, and the
+study loss's time as a share of the library loss's (the median of the rounds' ratios).
 """
 
 from __future__ import annotations
 
+import argparse
 import copy
 import os
 import statistics
@@ -32,8 +37,9 @@ from torchrl.objectives import DQNLoss  # noqa: E402
 
 from torchrl_delight import DelightDQNLoss  # noqa: E402
 from torchrl_delight.study.modules import make_q_network  # noqa: E402
-from torchrl_delight.study.trainers.dqn import gradient_step  # noqa: E402
-from torchrl_delight.study.trainers.optim import MemberAdam  # noqa: E402
+from torchrl_delight.study.replay import TransitionBuffer  # noqa: E402
+from torchrl_delight.study.trainers.losses import StudyDQNLoss  # noqa: E402
+from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads  # noqa: E402
 
 BATCH, HIDDEN, GAMMA = 64, 128, 0.99
 
@@ -78,17 +84,34 @@ def torchrl_step(loss_class, optimizer_class=torch.optim.Adam, **kwargs):
     return step
 
 
-def population_step(members: int):
-    """train.py's update of ``members`` runs at once (a solo run is a population of one)."""
-    loss = DelightDQNLoss(make_q_network(4, 2, HIDDEN, list(range(members))), double_dqn=True, delay_value=True,
-                          action_space="categorical", diagnostics=False, group_dims=1,
-                          eta=torch.ones(members), threshold=torch.zeros(members))
+def replay_batch(members: int) -> TensorDict:
+    """A ``[members, BATCH]`` batch from the study's replay, filled with random CartPole-shaped transitions."""
+    buffer = TransitionBuffer(1000, 4, seeds=list(range(members)))
+    generator = torch.Generator().manual_seed(0)
+    for t in range(1000):
+        for k in range(members):
+            obs, next_obs = torch.randn(2, 4, generator=generator).numpy()
+            buffer.add(k, obs, t % 2, 1.0, next_obs, t % 50 == 49, False)
+    return buffer.sample(BATCH)
+
+
+def population_step(members: int, loss_class=StudyDQNLoss):
+    """train.py's update of ``members`` runs at once (a solo run is a population of one), with ``loss_class``."""
+    loss = loss_class(make_q_network(4, 2, HIDDEN, list(range(members))), double_dqn=True, delay_value=True,
+                      action_space="categorical", diagnostics=False, group_dims=1,
+                      eta=torch.ones(members), threshold=0.0)
     loss.make_value_estimator(gamma=GAMMA)
     loss.loss_mask_key = None
     optimizer = MemberAdam([(loss.parameters(), 1e-3)], members)
-    data = torch.stack([batch() for _ in range(members)])
-    learning = [True] * members
-    return lambda: gradient_step(loss, optimizer, data, learning)
+    data = replay_batch(members)
+
+    def step():  # as trainers/dqn.py's gradient step, every member learning
+        out = loss(data)
+        clear_grads(optimizer)
+        out.get("loss").sum().backward()
+        optimizer.step()
+
+    return step
 
 
 def plain_step(optimizer_class=torch.optim.Adam):
@@ -115,33 +138,57 @@ def plain_step(optimizer_class=torch.optim.Adam):
     return step
 
 
-def main() -> None:
+PAIRS = [  # (library row, study row, members)
+    ("library loss (1 member)", "train.py's update (1 member)", 1),
+    ("library loss (8 members)", "train.py's update (8 members)", 8),
+]
+
+
+def main(argv=None) -> dict[str, float]:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--rows", choices=["all", "study"], default="all")
+    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--updates", type=int, default=500, help="timed updates per round and row")
+    args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    steps = {
-        "plain torch": plain_step(),
-        "plain torch, fused Adam": plain_step(fused_adam),
-        "TorchRL DQNLoss": torchrl_step(DQNLoss),
-        "DelightDQNLoss": torchrl_step(DelightDQNLoss),
-        "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
-        "  no diagnostics, fused Adam": torchrl_step(DelightDQNLoss, fused_adam, diagnostics=False),
-        "train.py's update (1 member)": population_step(1),
-        "train.py's update (8 members)": population_step(8),
-    }
+    steps = {}
+    if args.rows == "all":
+        steps.update({
+            "plain torch": plain_step(),
+            "plain torch, fused Adam": plain_step(fused_adam),
+            "TorchRL DQNLoss": torchrl_step(DQNLoss),
+            "DelightDQNLoss": torchrl_step(DelightDQNLoss),
+            "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
+            "  no diagnostics, fused Adam": torchrl_step(DelightDQNLoss, fused_adam, diagnostics=False),
+        })
+    for library, study, members in PAIRS:
+        steps[library] = population_step(members, DelightDQNLoss)
+        steps[study] = population_step(members, StudyDQNLoss)
     samples = {name: [] for name in steps}
-    for round_index in range(7):
+    for round_index in range(args.rounds):
         order = list(steps.items())
         for name, step in order if round_index % 2 == 0 else order[::-1]:  # neither end always runs first
-            for _ in range(50):
+            for _ in range(max(args.updates // 10, 5)):
                 step()
             start = time.perf_counter()
-            for _ in range(500):
+            for _ in range(args.updates):
                 step()
-            samples[name].append((time.perf_counter() - start) / 500 * 1e6)
-    base = statistics.median(samples["plain torch"])
-    samples["train.py's update (8 members)"] = [v / 8 for v in samples["train.py's update (8 members)"]]  # per member
+            samples[name].append((time.perf_counter() - start) / args.updates * 1e6)
+    for library, study, members in PAIRS:  # per member
+        for name in (library, study):
+            samples[name] = [v / members for v in samples[name]]
+    first = next(iter(samples))
+    base = statistics.median(samples[first])
+    medians = {}
     for name, values in samples.items():
-        median = statistics.median(values)
-        print(f"{name:28s} {median:7.0f} us/update   x{median / base:.2f} of plain torch")
+        medians[name] = median = statistics.median(values)
+        print(f"{name:30s} {median:7.0f} us/update   x{median / base:.2f} of {first}")
+    for library, study, members in PAIRS:
+        ratios = [s / lib for s, lib in zip(samples[study], samples[library])]
+        print(f"study / library loss, {members} member(s): x{statistics.median(ratios):.2f} "
+              f"(rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
+        medians[f"ratio {members}"] = statistics.median(ratios)
+    return medians
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer
 from torchrl.data import OneHot as OneHotSpec
 from torchrl.modules import QValueActor
-from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
+from torchrl.objectives import DQNLoss, SoftUpdate, ValueEstimators
 
 from helpers import N_ACT, N_OBS, params_of, q_actor, transitions
 from torchrl_delight import DelightDQNLoss
@@ -76,11 +76,8 @@ def hand_loss(loss, batch, eta, double_dqn):
 
 
 @pytest.mark.parametrize("double_dqn", [False, True])
-@pytest.mark.parametrize("path", ["plain", "tensordict"])
-def test_loss_matches_hand_computed_formula(double_dqn, path):
+def test_loss_matches_hand_computed_formula(double_dqn):
     loss = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=double_dqn)
-    if path == "tensordict":
-        loss._plain_q = None  # force the general TensorDict route
     perturb_target(loss)
     batch = transitions(batch=32, one_hot=False)
     expected, delta = hand_loss(loss, batch, eta=0.3, double_dqn=double_dqn)
@@ -104,27 +101,6 @@ def test_one_hot_actions_match_categorical():
     batch_one_hot = batch.clone()
     batch_one_hot["action"] = nn.functional.one_hot(batch["action"], N_ACT)
     torch.testing.assert_close(categorical(batch)["loss"], one_hot(batch_one_hot)["loss"])
-
-
-@pytest.mark.parametrize("updater", ["hard", "soft"])
-def test_target_updaters_reach_the_fast_path(updater):
-    loss = build(DelightDQNLoss, q_actor(), double_dqn=True)
-    general = build(DelightDQNLoss, q_actor(), double_dqn=True)
-    general.load_state_dict(loss.state_dict())
-    general._plain_q = None
-    update = HardUpdate(loss, value_network_update_interval=1) if updater == "hard" else SoftUpdate(loss, eps=0.5)
-    optimizer = torch.optim.SGD(loss.parameters(), lr=0.5)
-    batch = transitions(batch=16, one_hot=False)
-    loss(batch.clone())["loss"].backward()
-    optimizer.step()
-    update.step()
-    update.step()  # HardUpdate(interval=1) copies on its second call
-    general.load_state_dict(loss.state_dict())
-    torch.testing.assert_close(loss(batch.clone())["loss"], general(batch.clone())["loss"])
-    online = loss.value_network_params.flatten_keys(".")
-    target = loss.target_value_network_params.flatten_keys(".")
-    moved = [not torch.equal(online[k], target[k]) for k in online.keys()]
-    assert any(moved) == (updater == "soft")
 
 
 def test_prioritized_replay_step_updates_priorities_and_uses_importance_weights():
@@ -225,23 +201,6 @@ def test_other_loss_functions_match_dqn_loss_without_gate(loss_function):
     torch.testing.assert_close(gated(batch.clone())["loss"], vanilla(batch.clone())["loss"])
 
 
-def test_default_td0_target_is_evaluated_directly_and_matches_value_estimate():
-    loss = build(DelightDQNLoss, q_actor(), double_dqn=True)
-    batch = transitions(batch=16, one_hot=False)
-    next_value = torch.randn(16, 1)
-    direct = loss._td_target(batch, next_value)
-    generic = loss.value_estimator.value_estimate(batch, next_value=next_value)
-    torch.testing.assert_close(direct, generic)
-    calls = []
-    original = type(loss.value_estimator).value_estimate
-    type(loss.value_estimator).value_estimate = lambda self, *a, **k: calls.append(1) or original(self, *a, **k)
-    try:
-        loss(batch)
-    finally:
-        type(loss.value_estimator).value_estimate = original
-    assert calls == []  # the direct route was taken
-
-
 def test_set_keys_reads_custom_action_reward_and_priority_keys():
     network = q_actor()
     plain = build(DelightDQNLoss, copy.deepcopy(network), double_dqn=True)
@@ -257,13 +216,10 @@ def test_set_keys_reads_custom_action_reward_and_priority_keys():
     assert "act" in custom.in_keys and ("next", "rew") in custom.in_keys
 
 
-@pytest.mark.parametrize("path", ["plain", "tensordict"])
-def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
+def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients():
     network = q_actor()
     with_diagnostics = build(DelightDQNLoss, network, double_dqn=True)
     without = build(DelightDQNLoss, copy.deepcopy(network), double_dqn=True, diagnostics=False)
-    if path == "tensordict":
-        with_diagnostics._plain_q = without._plain_q = None  # force the general TensorDict route
     batch = transitions(batch=32, one_hot=False)
     out_without, out_with = assert_same_update(without, with_diagnostics, batch)
     assert set(out_with.keys()) == set(with_diagnostics.out_keys) == {"loss", *DelightDQNLoss.diagnostic_keys}
@@ -272,36 +228,8 @@ def test_diagnostics_off_gives_the_same_loss_priorities_and_gradients(path):
     assert set(without(batch.clone()).keys()) == set(out_with.keys())
 
 
-def test_only_a_network_whose_call_is_nn_modules_and_has_no_hooks_is_called_directly():
-    from tensordict.nn import TensorDictModule
-
-    from torchrl_delight.objectives.common import has_hooks, plain_module
-
-    class OwnCall(nn.Sequential):
-        def __call__(self, *args, **kwargs):
-            return super().__call__(*args, **kwargs)
-
-    class OwnCallImpl(nn.Sequential):
-        def _call_impl(self, *args, **kwargs):
-            return super()._call_impl(*args, **kwargs)
-
-    def wrapped(net):
-        return TensorDictModule(net, in_keys=["observation"], out_keys=["action_value"])
-
-    assert plain_module(wrapped(nn.Sequential(nn.Linear(N_OBS, N_ACT)))) is not None
-    assert plain_module(wrapped(OwnCall(nn.Linear(N_OBS, N_ACT)))) is None
-    assert plain_module(wrapped(OwnCallImpl(nn.Linear(N_OBS, N_ACT)))) is None
-    compiled = nn.Linear(N_OBS, N_ACT)
-    compiled.compile()  # sets the compiled call; nothing is compiled until it is called
-    backward_pre = nn.Linear(N_OBS, N_ACT)
-    backward_pre.register_full_backward_pre_hook(lambda *args: None)
-    assert has_hooks(compiled) and has_hooks(backward_pre) and not has_hooks(nn.Linear(N_OBS, N_ACT))
-
-
 @pytest.mark.parametrize("hook", ["forward on the inner network", "full backward on the inner network", "global forward"])
-def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_directly(hook):
-    # The direct route calls the network's forward, skipping nn.Module.__call__, only while
-    # no hook of any kind (the network's own, global ones) would have run.
+def test_networks_are_called_through_their_tensordict_interface_so_every_hook_runs(hook):
     loss = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=True)
     perturb_target(loss)
     reference = copy.deepcopy(loss)
@@ -319,7 +247,8 @@ def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_di
         out["loss"].backward()
     finally:
         handle.remove()
-    assert any(module is inner for module in calls)
+    # Q(s), Q(s') and the target's Q(s'), each through the network's call (one backward, through Q(s)).
+    assert sum(module is inner for module in calls) == (1 if "backward" in hook else 3)
     out_reference = reference(batch.clone())
     out_reference["loss"].backward()
     torch.testing.assert_close(out["loss"], out_reference["loss"])
@@ -327,16 +256,93 @@ def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_di
         torch.testing.assert_close(a.grad, b.grad)
 
 
-def test_a_hook_registered_later_sends_the_calls_through_tensordict_with_the_same_loss():
-    direct = build(DelightDQNLoss, q_actor(), eta=0.3, double_dqn=True)
-    perturb_target(direct)
-    hooked = copy.deepcopy(direct)
-    calls = []
-    hooked.value_network.module[0].register_forward_hook(lambda *args: calls.append(1))
-    batch = transitions(batch=16, one_hot=False)
-    out_direct, out_hooked = direct(batch.clone()), hooked(batch.clone())
-    assert len(calls) == 3  # Q(s), Q(s') and the target's Q(s'), each through the hooked module
-    torch.testing.assert_close(out_direct["loss"], out_hooked["loss"])
-    params = [list(loss.value_network_params.values(True, True)) for loss in (direct, hooked)]
-    for a, b in zip(torch.autograd.grad(out_direct["loss"], params[0]), torch.autograd.grad(out_hooked["loss"], params[1])):
-        torch.testing.assert_close(a, b)
+# The study's DQN loss (train.py's): the library loss's numbers, with its networks evaluated from their weights.
+
+def study_pair(members: int, **kwargs):
+    """The library's loss and the study's on copies of one study Q-network of ``members``, a perturbed
+    target (the same in both), and a ``[members, 24]`` batch from the study's replay."""
+    from torchrl_delight.study.modules import make_q_network
+    from torchrl_delight.study.replay import TransitionBuffer
+    from torchrl_delight.study.trainers.losses import StudyDQNLoss
+
+    network = make_q_network(N_OBS, N_ACT, 16, list(range(members)))
+    kwargs = {"double_dqn": True, "delay_value": True, "group_dims": 1, "action_space": "categorical", **kwargs}
+    library, study = DelightDQNLoss(copy.deepcopy(network), **kwargs), StudyDQNLoss(network, **kwargs)
+    for loss in (library, study):
+        loss.make_value_estimator(gamma=GAMMA)
+    perturb_target(library)
+    study.target_value_network_params.update_(library.target_value_network_params)
+    buffer = TransitionBuffer(100, N_OBS, seeds=list(range(members)))
+    generator = torch.Generator().manual_seed(1)
+    for t in range(60):
+        for k in range(members):
+            obs, next_obs = torch.randn(2, N_OBS, generator=generator).numpy()
+            buffer.add(k, obs, t % N_ACT, float(t % 4) - 1.5, next_obs, t % 9 == 8, t % 13 == 12)
+    return library, study, buffer.sample(24)
+
+
+def assert_same_outputs_and_gradients(loss, reference, batch):
+    """Every output entry, the priorities and the gradients of the summed loss agree; returns both outputs."""
+    mine, theirs = batch.clone(), batch.clone()
+    out, out_reference = loss(mine), reference(theirs)
+    assert list(out.keys()) == list(out_reference.keys())
+    for key in out.keys():
+        torch.testing.assert_close(out[key], out_reference[key], msg=key)
+    torch.testing.assert_close(mine["td_error"], theirs["td_error"])
+    out["loss"].sum().backward()
+    out_reference["loss"].sum().backward()
+    for a, b in zip(loss.parameters(), reference.parameters()):
+        torch.testing.assert_close(a.grad, b.grad)
+    return out, out_reference
+
+
+@pytest.mark.parametrize("members", [1, 3])
+@pytest.mark.parametrize("settings", [
+    {}, {"double_dqn": False}, {"double_dqn": False, "delay_value": False}, {"diagnostics": False},
+    {"gate": ["sigmoid", "none", "hard"], "threshold": torch.tensor([0.0, 0.0, 0.3])},
+    {"temperature": "relative", "loss_function": "smooth_l1"},
+])
+def test_the_study_loss_gives_the_library_losses_diagnostics_and_gradients(members, settings):
+    if isinstance(settings.get("gate"), list):  # one kind and threshold per member
+        settings = {"gate": settings["gate"][:members], "threshold": settings["threshold"][:members]}
+    library, study, batch = study_pair(members, eta=torch.linspace(0.5, 2.0, members), **settings)
+    assert_same_outputs_and_gradients(study, library, batch)
+
+
+def test_the_study_loss_follows_target_updates_optimizer_steps_and_a_td_lambda_estimator():
+    library, study, batch = study_pair(2, eta=torch.ones(2))
+    updaters = [SoftUpdate(loss, eps=0.5) for loss in (library, study)]
+    optimizers = [torch.optim.SGD(loss.parameters(), lr=0.1) for loss in (library, study)]
+    for _ in range(2):
+        for loss, updater, optimizer in zip((library, study), updaters, optimizers):
+            optimizer.zero_grad()
+            loss(batch.clone())["loss"].sum().backward()
+            optimizer.step()
+            updater.step()
+    for loss in (library, study):
+        loss.zero_grad()
+    assert_same_outputs_and_gradients(study, library, batch)
+    for loss in (library, study):
+        loss.zero_grad()
+        loss.make_value_estimator(ValueEstimators.TDLambda, gamma=GAMMA, lmbda=0.8)
+    assert_same_outputs_and_gradients(study, library, batch)
+
+
+def test_the_study_loss_uses_prioritized_weights_as_the_library_loss_does():
+    library, study, batch = study_pair(1, eta=torch.ones(1))
+    batch.set("priority_weight", torch.rand(1, 24, generator=torch.Generator().manual_seed(3)) + 0.5)
+    out, _ = assert_same_outputs_and_gradients(study, library, batch)
+    assert not torch.allclose(out["loss"], study(batch.exclude("priority_weight"))["loss"])
+
+
+def test_a_copy_of_the_study_loss_trains_its_own_parameters_and_target():
+    _, study, batch = study_pair(2, eta=torch.ones(2))
+    twin = copy.deepcopy(study)
+    out, out_twin = study(batch.clone()), twin(batch.clone())
+    torch.testing.assert_close(out["loss"], out_twin["loss"])
+    out_twin["loss"].sum().backward()
+    assert all(p.grad is None for p in study.parameters()) and all(p.grad is not None for p in twin.parameters())
+    with torch.no_grad():
+        for value in twin.target_value_network_params.values(True, True):
+            value.zero_()
+    assert not torch.allclose(twin(batch.clone())["loss"], study(batch.clone())["loss"])

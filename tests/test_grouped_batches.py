@@ -112,7 +112,7 @@ def test_a_per_group_threshold_works_with_a_number_eta_and_shapes_are_checked():
 
 
 def test_a_tensor_threshold_changed_in_place_after_a_call_gates_the_next_call():
-    # A tensor of zeros is applied as 0 (no subtraction); a change in place must be seen.
+    # A tensor threshold is read on every call: a change in place, by any route, gates the next call.
     batch = padded([member_episode(n, seed) for seed, n in enumerate(LENGTHS)])
     loss = make_loss(eta=torch.ones(3), threshold=torch.zeros(3), group_dims=1)
     changed = make_loss(eta=torch.ones(3), threshold=torch.tensor([0.0, 2.0, 0.0]), group_dims=1)

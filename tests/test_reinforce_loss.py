@@ -41,54 +41,27 @@ def test_no_gate_reproduces_reinforce_loss(reduction):
 
 
 @pytest.mark.parametrize("functional", [True, False])
-def test_direct_td1_path_reproduces_reinforce_loss_and_its_gradients(functional):
-    # With functional=False the critic is called once: V(s) keeps its graph for the critic's loss.
+def test_the_td1_estimator_path_reproduces_reinforce_loss_and_its_gradients(functional):
     actor, value = discrete_actor(), critic()
     vanilla = ReinforceLoss(copy.deepcopy(actor), copy.deepcopy(value), functional=functional)
     gated = DelightReinforceLoss(actor, value, gate="none", functional=functional)
     for loss in (gated, vanilla):
         loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
-    calls = []
-    value.register_forward_hook(lambda *args: calls.append(1))
     batch = transitions(batch=12)
-    out_gated, out_vanilla = gated(batch.clone()), vanilla(batch.clone())
+    ours, theirs = batch.clone(), batch.clone()
+    out_gated, out_vanilla = gated(ours), vanilla(theirs)
     for key in ("loss_actor", "loss_value"):
         torch.testing.assert_close(out_gated[key], out_vanilla[key])
+    for key in ("advantage", "value_target", "state_value"):  # what the estimator leaves in the batch
+        torch.testing.assert_close(ours[key], theirs[key])
     (out_gated["loss_actor"] + out_gated["loss_value"]).backward()
     (out_vanilla["loss_actor"] + out_vanilla["loss_value"]).backward()
     for p_gated, p_vanilla in zip(gated.parameters(), vanilla.parameters()):
         torch.testing.assert_close(p_gated.grad, p_vanilla.grad)
-    # V(s) on the batch, V(s') where TD(1) bootstraps, and (functional) V(s) again for the critic's loss.
-    assert len(calls) == (3 if functional else 2)
-
-
-@pytest.mark.parametrize("functional", [True, False])
-def test_networks_called_directly_give_what_their_tensordict_calls_give(functional):
-    # A forward hook on a network sends its calls through TensorDictModule again.
-    direct = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7, functional=functional)
-    through_tensordict = copy.deepcopy(direct)
-    assert direct._plain_actor is not None and direct._plain_critic is not None
-    calls = []
-    for network in (through_tensordict.actor_network.module[0], through_tensordict.critic_network):
-        network.register_forward_hook(lambda *args: calls.append(1))
-    for loss in (direct, through_tensordict):
-        loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
-    batch = transitions(batch=12)
-    batches = [batch.clone(), batch.clone()]
-    outs = [loss(batch) for loss, batch in zip((direct, through_tensordict), batches)]
-    assert calls  # the hooked copy went through TensorDictModule
-    for key in outs[0].keys():
-        torch.testing.assert_close(outs[0][key], outs[1][key])
-    for key in ("logits", "advantage", "value_target", "state_value"):  # what each path leaves in the batch
-        torch.testing.assert_close(batches[0][key], batches[1][key])
-    for out in outs:
-        (out["loss_actor"] + out["loss_value"]).backward()
-    for p_direct, p_other in zip(direct.parameters(), through_tensordict.parameters()):
-        torch.testing.assert_close(p_direct.grad, p_other.grad)
 
 
 @pytest.mark.parametrize("hook", ["forward on the inner networks", "global forward"])
-def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_directly(hook):
+def test_networks_are_called_through_their_tensordict_interface_so_every_hook_runs(hook):
     loss = DelightReinforceLoss(discrete_actor(), critic(), eta=0.7)
     loss.make_value_estimator(ValueEstimators.TD1, gamma=0.9)
     reference = copy.deepcopy(loss)
@@ -110,8 +83,8 @@ def test_every_hook_a_call_would_run_still_runs_where_the_loss_calls_networks_di
         torch.testing.assert_close(out[key], out_reference[key])
 
 
-def test_a_critic_reading_a_nested_key_gives_reinforce_losses_on_the_direct_td1_path():
-    # The batch's last step bootstraps from V(s'), which the loss gathers under the critic's nested in_key.
+def test_a_critic_reading_a_nested_key_gives_reinforce_losses_with_td1():
+    # The batch's last step bootstraps from V(s'), which the estimator reads under the critic's nested in_key.
     net = nn.Sequential(nn.Linear(N_OBS, 16), nn.Tanh(), nn.Linear(16, 1))
     value = ValueOperator(net, in_keys=[("agent", "observation")])
     actor = discrete_actor()
@@ -360,14 +333,15 @@ def test_diagnostics_off_returns_only_the_losses_and_the_same_values():
         torch.testing.assert_close(out_with[key], out_without[key])
 
 
-def episodes_batch(shape, n_obs=4, seed=0):
+def episodes_batch(shape, n_obs=4, seed=0, n_act=N_ACT, one_hot=True):
     """Random transitions of shape ``shape`` (time last) with episode ends, truncations and terminations."""
     generator = torch.Generator().manual_seed(seed)
     done = torch.rand(*shape, 1, generator=generator) < 0.15
     terminated = done & (torch.rand(*shape, 1, generator=generator) < 0.6)
+    action = torch.randint(n_act, shape, generator=generator)
     return TensorDict({
         "observation": torch.randn(*shape, n_obs, generator=generator),
-        "action": nn.functional.one_hot(torch.randint(N_ACT, shape, generator=generator), N_ACT),
+        "action": nn.functional.one_hot(action, n_act) if one_hot else action,
         "next": {
             "observation": torch.randn(*shape, n_obs, generator=generator),
             "reward": torch.randn(*shape, 1, generator=generator),
@@ -377,19 +351,110 @@ def episodes_batch(shape, n_obs=4, seed=0):
     }, list(shape))
 
 
-@pytest.mark.parametrize("shape", [(40,), (3, 25)])
-def test_direct_td1_returns_match_torchrls_td1_estimator(shape):
-    loss = DelightReinforceLoss(discrete_actor(), critic())
-    loss.make_value_estimator(ValueEstimators.TD1, gamma=0.95)
-    batch = episodes_batch(shape)
-    ours = batch.clone()
-    loss._write_td1_advantage(ours)
-    theirs = batch.clone()
-    loss.value_estimator(theirs, params=loss.critic_network_params.detach(), target_params=loss.target_critic_network_params)
+# The study's DPG loss (train.py's): the library loss's numbers, with its networks called as modules
+# and TD(1) computed directly.
+
+def study_networks(kind: str, members: int):
+    from torchrl_delight.study.modules import make_critic, make_policy
+
+    task = {"observation_size": 4, "n_actions": N_ACT} if kind == "discrete" else {
+        "observation_size": 4, "n_actions": None, "action_low": [-1.0, -2.0], "action_high": [1.0, 2.0]}
+    seeds = list(range(members))
+    return make_policy(task, 16, seeds), make_critic(4, 16, seeds)
+
+
+def study_batch(kind: str, members: int, steps: int = 30, seed: int = 0) -> TensorDict:
+    """A ``[members, steps]`` batch of episodes (ended, truncated and cut by the batch's end), padded as the
+    study's collector pads: the last member's batch is shorter, its padding masked and terminal."""
+    batch = episodes_batch((members, steps), seed=seed, one_hot=False)
+    if kind == "continuous":
+        batch.set("action", torch.rand(members, steps, 2, generator=torch.Generator().manual_seed(seed)) * 1.8 - 0.9)
+    mask = torch.ones(members, steps, dtype=torch.bool)
+    mask[-1, steps - 7 :] = False
+    batch.set(("collector", "mask"), mask)
+    for key in ("done", "terminated"):
+        batch.set(("next", key), batch.get(("next", key)) | ~mask.unsqueeze(-1))
+    return batch
+
+
+def study_pair(kind: str, members: int, **kwargs):
+    from torchrl_delight.study.trainers.losses import StudyReinforceLoss
+
+    actor, value = study_networks(kind, members)
+    kwargs = {"group_dims": 1, "functional": False, "loss_critic_type": "l2", **kwargs}
+    if kind == "continuous":
+        kwargs.setdefault("surprisal_clip", 2.0)
+    library = DelightReinforceLoss(copy.deepcopy(actor), copy.deepcopy(value), **kwargs)
+    study = StudyReinforceLoss(actor, value, **kwargs)
+    for loss in (library, study):
+        loss.make_value_estimator(ValueEstimators.TD1, gamma=0.95)
+    return library, study
+
+
+def assert_same_update(loss, reference, batch, keys=("advantage", "value_target", "state_value")):
+    """Every output entry, what the losses leave in the batch and the gradients of the summed losses agree."""
+    mine, theirs = batch.clone(), batch.clone()
+    out, out_reference = loss(mine), reference(theirs)
+    assert list(out.keys()) == list(out_reference.keys())
+    for key in out.keys():
+        torch.testing.assert_close(out[key], out_reference[key], rtol=1e-5, atol=1e-6, equal_nan=True, msg=key)
+    for key in keys:
+        torch.testing.assert_close(mine[key], theirs[key], rtol=1e-5, atol=1e-5, msg=key)
+    for output in (out, out_reference):
+        (output["loss_actor"].sum() + output["loss_value"].sum()).backward()
+    for a, b in zip(loss.parameters(), reference.parameters()):
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["discrete", "continuous"])
+@pytest.mark.parametrize("members", [1, 3])
+def test_the_study_loss_gives_the_library_losses_diagnostics_and_gradients(kind, members):
+    library, study = study_pair(kind, members, eta=torch.linspace(0.5, 2.0, members))
+    assert_same_update(study, library, study_batch(kind, members))
+
+
+@pytest.mark.parametrize("settings", [
+    {"gate": ["sigmoid", "none", "hard"], "normalize_advantage": [True, False, True], "threshold": torch.tensor([0.0, 0.0, 0.2])},
+    {"surprisal_pairing": "shuffled", "entropy_bonus": "matched", "temperature": "relative"},
+    {"diagnostics": False, "loss_critic_type": "smooth_l1"},
+])
+def test_the_study_loss_gives_the_library_losses_with_every_setting(settings):
+    library, study = study_pair("discrete", 3, eta=torch.tensor([0.5, 1.0, 3.0]), **settings)
+    assert_same_update(study, library, study_batch("discrete", 3))
+
+
+def test_the_study_loss_reuses_an_advantage_in_the_batch_and_runs_other_estimators_through_torchrl():
+    library, study = study_pair("discrete", 2, eta=torch.ones(2))
+    batch = study_batch("discrete", 2)
+    given = batch.clone()
+    given.set("advantage", torch.randn(2, 30, 1))
+    given.set("value_target", torch.randn(2, 30, 1))
+    assert_same_update(study, library, given, keys=("advantage",))
+    for loss in (library, study):
+        loss.zero_grad()
+        loss.make_value_estimator(ValueEstimators.GAE, gamma=0.95, lmbda=0.9)
+    assert_same_update(study, library, batch)
+    with torch.no_grad():  # no gradients: the critic's loss calls the critic itself
+        out = study(batch.clone())
+    torch.testing.assert_close(out["loss_value"], library(batch.clone())["loss_value"])
+
+
+@pytest.mark.parametrize("shape", [(1, 40), (3, 25)])
+def test_the_study_losss_td1_advantages_are_torchrls_td1_estimators(shape):
+    _, study = study_pair("discrete", shape[0])
+    batch = episodes_batch(shape, one_hot=False)
+    ours, theirs = batch.clone(), batch.clone()
+    study.estimate_advantage(ours)
+    study.value_estimator(theirs)
     for key in ("advantage", "value_target", "state_value"):
         torch.testing.assert_close(ours[key], theirs[key], rtol=1e-5, atol=1e-5)
-    # the loss takes the direct route and gives TorchRL's estimator's losses
-    via_estimator = loss(theirs)  # the estimator's advantage, reused
-    direct = loss(batch.clone())
-    for key in ("loss_actor", "loss_value"):
-        torch.testing.assert_close(direct[key], via_estimator[key], rtol=1e-5, atol=1e-5)
+    study.value_estimator.forward = lambda *args, **kwargs: pytest.fail("the estimator was called")
+    study(batch.clone())  # computed directly
+
+
+def test_the_study_loss_calls_its_networks_with_their_own_parameters():
+    from torchrl_delight.study.trainers.losses import StudyReinforceLoss
+
+    actor, value = study_networks("discrete", 1)
+    with pytest.raises(ValueError, match="pass functional=False"):
+        StudyReinforceLoss(actor, value)

@@ -91,6 +91,73 @@ def apply_gate(chi: torch.Tensor, eta, kind: str, threshold) -> torch.Tensor:
     return torch.sigmoid((chi - threshold) / eta)
 
 
+def gate_per_group(
+    chi: torch.Tensor,
+    eta: float | torch.Tensor,
+    kinds: str | tuple[str, ...],
+    threshold: float | torch.Tensor = 0.0,
+    group_dims: int = 0,
+) -> torch.Tensor:
+    """:func:`apply_gate` with a gate kind per group: group ``g`` of ``chi`` gets ``kinds[g]``.
+
+    The groups are the indices of ``chi``'s first ``group_dims`` dimensions, in row-major
+    order (the members of a population, an ensemble). ``kinds`` is one kind for every
+    group (a string) or one per group; each distinct kind is computed once, on the
+    whole batch, and each group takes its own kind's weights:
+
+    .. math::
+
+        w_{g, i} = \\operatorname{gate}_{k_g}(\\chi_{g, i}; \\eta_g, \\lambda_g)
+
+    Example:
+        >>> import torch
+        >>> chi = torch.tensor([[0.0, 3.0], [0.0, 3.0]])
+        >>> gate_per_group(chi, 1.0, ("sigmoid", "none"), group_dims=1).round(decimals=2)
+        tensor([[0.5000, 0.9500],
+                [1.0000, 1.0000]])
+    """
+    if isinstance(kinds, str):
+        return apply_gate(chi, eta, kinds, threshold)
+    groups = chi.shape[:group_dims]
+    check_groups(groups, group_dims, gate=kinds)
+    weight = None
+    for kind in dict.fromkeys(kinds):  # each distinct kind once, in order of first use
+        part = apply_gate(chi, eta, kind, threshold)
+        if weight is None:
+            weight = part
+            continue
+        uses = torch.tensor([k == kind for k in kinds], device=chi.device).reshape(groups)
+        weight = torch.where(broadcast_groups(uses, chi), part, weight)
+    return weight
+
+
+def check_groups(groups: torch.Size, group_dims: int, **settings) -> None:
+    """Refuse a per-group setting that does not fit a batch whose groups have shape ``groups``.
+
+    A tensor setting (``eta=``, ``threshold=``) must have shape ``groups``; a list of
+    gate kinds (``gate=``) one entry per group; numbers and strings fit any batch.
+
+    Example:
+        >>> import torch
+        >>> check_groups(torch.Size([3]), 1, eta=torch.ones(3), gate="sigmoid")
+        >>> check_groups(torch.Size([3]), 1, eta=torch.ones(2))
+        Traceback (most recent call last):
+        ...
+        ValueError: eta has shape (2,) but the batch has groups of shape (3,) (its first group_dims=1 dimensions)
+    """
+    for name, value in settings.items():
+        if isinstance(value, torch.Tensor) and value.shape != groups:
+            raise ValueError(
+                f"{name} has shape {tuple(value.shape)} but the batch has groups of shape {tuple(groups)} "
+                f"(its first group_dims={group_dims} dimensions)"
+            )
+        if isinstance(value, (list, tuple)) and len(value) != groups.numel():
+            raise ValueError(
+                f"{name} lists {len(value)} kinds but the batch has {groups.numel()} groups of shape {tuple(groups)} "
+                f"(its first group_dims={group_dims} dimensions)"
+            )
+
+
 def relative_temperature(
     chi: torch.Tensor,
     eta: float | torch.Tensor = 1.0,

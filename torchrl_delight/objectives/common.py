@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModule
+from tensordict import TensorDictBase
 from tensordict.utils import unravel_key_list
-from torch import nn
-from torch.nn.modules import module as _torch_modules  # global module hooks (has_hooks)
-from torchrl.modules import ValueOperator
 
-from torchrl_delight.gate import apply_gate, broadcast_groups, check_gate_arguments, masked_mean, relative_temperature
+from torchrl_delight.gate import check_gate_arguments, check_groups, gate_per_group, masked_mean, relative_temperature
 
 DIAGNOSTIC_KEYS = (
     "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
@@ -77,8 +73,6 @@ class GateSettings:
             return gate
         if not self.group_dims:
             raise ValueError("gate as a list of kinds needs group_dims >= 1 (one kind per group), got group_dims=0")
-        # Which groups use each distinct kind, built once rather than on every call.
-        self._kind_masks = {kind: torch.tensor([k == kind for k in gate]) for kind in dict.fromkeys(gate)}
         return tuple(gate)
 
     def _available_out_keys(self) -> list[str]:
@@ -197,19 +191,6 @@ class GateSettings:
         check_gate_arguments(threshold=value)
         self._threshold = self._setting("threshold", value)
 
-    def _applied_threshold(self, chi: torch.Tensor) -> float | torch.Tensor:
-        """The threshold as the gate applies it to ``chi``: 0 for a CPU tensor of zeros of ``chi``'s
-        dtype (a population's usual one), whose subtraction changes no value; checked on every call,
-        so a change in place, by any route, is seen."""
-        threshold = self._threshold
-        if (
-            isinstance(threshold, torch.Tensor) and threshold.dtype == chi.dtype
-            and threshold.device.type == "cpu" == chi.device.type and not threshold.requires_grad
-            and not threshold.numpy().any()  # NumPy: a fraction of a torch reduction's cost here
-        ):
-            return 0.0
-        return threshold
-
     def _valid_mask(self, tensordict: TensorDictBase, like: torch.Tensor) -> torch.Tensor | None:
         """The padding mask the loss reduction will apply, broadcast to ``like``."""
         mask = None
@@ -230,43 +211,14 @@ class GateSettings:
     def gate_weight(
         self, chi: torch.Tensor, mask: torch.Tensor | None = None, temperature: float | torch.Tensor | None = None
     ) -> torch.Tensor:
-        """The detached gate for delight ``chi`` under this loss's settings (``mask``: the valid entries).
+        """The detached gate for delight ``chi`` under this loss's settings (``mask``: the valid entries):
+        :func:`~torchrl_delight.gate.gate_per_group` at :meth:`gate_temperature`.
 
         ``temperature``: :meth:`gate_temperature`'s value, if the caller already has it.
         """
-        groups = chi.shape[: self.group_dims]
-        for name, value in (("eta", self._eta), ("threshold", self._threshold)):
-            if isinstance(value, torch.Tensor) and value.shape != groups:
-                raise ValueError(
-                    f"{name} has shape {tuple(value.shape)} but the batch has groups of shape {tuple(groups)} "
-                    f"(its first group_dims={self.group_dims} dimensions)"
-                )
+        check_groups(chi.shape[: self.group_dims], self.group_dims, eta=self._eta, threshold=self._threshold)
         eta = self.gate_temperature(chi, mask) if temperature is None else temperature
-        threshold = self._applied_threshold(chi)
-        kinds = self._gate
-        if isinstance(kinds, str):
-            return apply_gate(chi, eta, kinds, threshold)
-        if len(kinds) != groups.numel():
-            raise ValueError(
-                f"gate lists {len(kinds)} kinds but the batch has {groups.numel()} groups of shape {tuple(groups)} "
-                f"(its first group_dims={self.group_dims} dimensions)"
-            )
-        weight = None
-        for kind, uses in self._kind_masks.items():  # each distinct kind once, for the groups that use it
-            part = apply_gate(chi, eta, kind, threshold)
-            chosen = broadcast_groups(uses.to(chi.device).reshape(groups), chi)
-            weight = part if weight is None else torch.where(chosen, part, weight)
-        return weight
-
-
-def is_plain_estimator(estimator, kind) -> bool:
-    """``estimator`` is ``kind`` itself, with no reward averaging: a loss may then compute
-    its estimate directly (a subclass with its own ``value_estimate`` keeps the general route)."""
-    return (
-        isinstance(estimator, kind)
-        and type(estimator).value_estimate is kind.value_estimate
-        and not getattr(estimator, "average_rewards", False)
-    )
+        return gate_per_group(chi, eta, self._gate, self._threshold, self.group_dims)
 
 
 def group_reduce(
@@ -295,60 +247,3 @@ def group_reduce(
         weights = torch.where(mask, weights, torch.zeros_like(weights))
     total = (kept * weights).sum(dims)
     return total if reduction == "sum" else total / weights.sum(dims).clamp_min(torch.finfo(value.dtype).tiny)
-
-
-def loss_output(values: dict[str, torch.Tensor]) -> TensorDict:
-    """A loss's output: a TensorDict with an empty batch size, built without per-entry checks.
-
-    Every entry is a tensor the loss made itself, so there is nothing to check; the
-    checked constructor costs a few microseconds per update, a few percent of a
-    small DQN step.
-    """
-    return TensorDict._new_unsafe(values, batch_size=torch.Size([]))
-
-
-def plain_module(network) -> tuple[nn.Module, str, str] | None:
-    """``(module, in_key, out_key)`` where calling ``module`` on one tensor is all ``network`` does, else None.
-
-    That is a :class:`~tensordict.nn.TensorDictModule` (or TorchRL's ``ValueOperator``,
-    which only sets its keys) around an ``nn.Module`` that reads one key and writes one,
-    both plain strings, with no method, extra arguments, hooks or ``__call__`` of its
-    own. A loss may then call ``module.forward`` directly: TensorDictModule's call costs
-    a small network's update more than the network itself (its output conversion alone,
-    ``TensorDict.from_any``, searches the import path for pandas on every call in
-    tensordict 0.14), and ``nn.Module``'s call machinery a sixth of a 128-unit MLP's
-    forward here. Hooks registered later are for the caller to check (:func:`has_hooks`)
-    before each direct call.
-    """
-    if type(network) not in (TensorDictModule, ValueOperator):
-        return None
-    in_keys, out_keys = list(network.in_keys), list(network.out_keys)
-    if not (len(in_keys) == 1 and len(out_keys) == 1 and isinstance(in_keys[0], str) and isinstance(out_keys[0], str)):
-        return None
-    if network.method is not None or network.method_kwargs or network._kwargs is not None or network._get_kwargs:
-        return None
-    module = network.module
-    if not isinstance(module, nn.Module) or has_hooks(network, module) or any(
-        getattr(type(module), name) is not getattr(nn.Module, name) for name in _CALL_MACHINERY
-    ):
-        return None
-    return module, in_keys[0], out_keys[0]
-
-
-# What nn.Module's call runs before forward; a module overriding any of it is not called directly.
-_CALL_MACHINERY = ("__call__", "_wrapped_call_impl", "_call_impl")
-
-
-def has_hooks(*networks: nn.Module) -> bool:
-    """Whether calling any of ``networks`` does more than its ``forward``: it has hooks of its own
-    or a ``compile()``-d call, or global module hooks are registered (all of which only ``__call__`` runs)."""
-    if (
-        _torch_modules._global_forward_hooks or _torch_modules._global_forward_pre_hooks
-        or _torch_modules._global_backward_hooks or _torch_modules._global_backward_pre_hooks
-    ):
-        return True
-    return any(
-        network._forward_hooks or network._forward_pre_hooks or network._backward_hooks
-        or network._backward_pre_hooks or network._compiled_call_impl is not None
-        for network in networks
-    )

@@ -2,21 +2,15 @@
 
 from __future__ import annotations
 
-from copy import deepcopy
 from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import dispatch
-from torch import nn
-from torchrl.envs.utils import step_mdp
-from torchrl.modules import QValueActor, QValueModule
 from torchrl.objectives import DQNLoss
-from torchrl.objectives.value import TD0Estimator
+from torchrl.objectives.utils import distance_loss
 
-from torchrl_delight.objectives.common import (
-    DIAGNOSTIC_KEYS, GateSettings, group_reduce, has_hooks, is_plain_estimator, loss_output, plain_module,
-)
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce
 from torchrl_delight.gate import check_gate_arguments, delight, gate_diagnostics, surprisal
 
 
@@ -70,10 +64,14 @@ class DelightDQNLoss(GateSettings, DQNLoss):
     ``delight_mean``, ``surprisal_mean`` (see :func:`~torchrl_delight.gate.gate_diagnostics`),
     ``entropy`` (of the softmax over Q-values) and ``td_error_abs_mean``.
 
-    For the usual value network (a ``QValueActor`` around one ``nn.Module`` that
-    reads one observation key, no action mask), the Q-values are computed by calling
-    that module directly, bypassing TensorDict dispatch; any other network goes
-    through its TensorDict interface. Both give the same numbers.
+    One update, as :meth:`forward` runs it: ``Q(s, .)`` (:meth:`action_values`), then
+    without gradients ``Q(s', .)`` of the target and the online network
+    (:meth:`next_action_values`), the bootstrap value ``Q_target(s', a')`` (``a'`` the
+    online network's greedy action with double DQN, the target's otherwise), the target
+    ``y`` (:meth:`td_target`: the value estimator's ``value_estimate`` given that value),
+    surprisal, delight and the gate (:mod:`torchrl_delight.gate`), and the weighted
+    reduction. A subclass may compute those three steps its own way (e.g. for networks it
+    knows), with the same results.
 
     Examples:
         >>> import torch
@@ -135,27 +133,21 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             raise ValueError(
                 f"action_space must be categorical or one-hot for DelightDQNLoss, got {self.action_space!r}"
             )
-        self._plain_q = _find_plain_q_network(self.value_network)
-        # A hook registered on any of these later sends the calls through TensorDict again.
-        self._plain_q_parts = (
-            (self.value_network, *self.value_network.module, self._plain_q[0]) if self._plain_q is not None else ()
-        )
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Gated DQN loss on a batch of transitions; writes ``delta^2`` at the priority key."""
-        direct = self._plain_q is not None and not has_hooks(*self._plain_q_parts)
-        action_values = self._online_values(tensordict) if direct else self._online_values_tensordict(tensordict)
+        action_values = self.action_values(tensordict)
         pick = _action_picker(tensordict.get(self.tensor_keys.action), self.action_space, action_values)
         chosen = pick(action_values)
         # Everything but Q(s, a) is a target or a weight: one no-grad block computes them all.
         with torch.no_grad():
-            next_target, next_online = self._next_values(tensordict) if direct else self._next_values_tensordict(tensordict)
+            next_target, next_online = self.next_action_values(tensordict)
             if self.double_dqn:
                 next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True))
             else:
                 next_value = next_target.max(-1, keepdim=True).values
-            target = self._td_target(tensordict, next_value).squeeze(-1)
+            target = self.td_target(tensordict, next_value).squeeze(-1)
             td_error = chosen.detach() - target
             squared = td_error.square()
             tensordict.set(self.tensor_keys.priority, squared.unsqueeze(-1))
@@ -172,13 +164,42 @@ class DelightDQNLoss(GateSettings, DQNLoss):
                 out = gate_diagnostics(
                     weight, chi, ell, mask, self.group_dims, entropy=entropy, td_error_abs_mean=td_error_abs
                 )
-        per_sample = td_loss(chosen - target, self.loss_function)
+        per_sample = distance_loss(chosen, target, self.loss_function)
 
         importance = None
         if self.use_prioritized_weights in (True, "auto"):
             importance = tensordict.get(self.tensor_keys.priority_weight, None)
         out = {"loss": self._reduced(weight * per_sample, tensordict, importance), **out}
-        return loss_output(self._selected(out))
+        return TensorDict(self._selected(out), batch_size=[])
+
+    def action_values(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """``Q(s, .)`` with its graph: the Q-network with the loss's parameters, through its TensorDict interface."""
+        states = tensordict.select(*self.value_network.in_keys, strict=False)
+        with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
+            return self.value_network(states).get(self.tensor_keys.action_value)
+
+    def next_action_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``(Q_target(s', .), Q(s', .))``, called under no-grad: the target network's action values
+        (the online network's without ``delay_value``) and the online network's (None where
+        neither double DQN nor the missing target needs them)."""
+        following = tensordict.get("next").select(*self.value_network.in_keys, strict=False)
+        action_value_key = self.tensor_keys.action_value
+        next_online = None
+        if self.double_dqn or not self.delay_value:
+            with self.value_network_params.data.to_module(self.value_network, preserve_module_state=False):
+                next_online = self.value_network(following.copy()).get(action_value_key)
+        if not self.delay_value:
+            return next_online, next_online
+        with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
+            next_target = self.value_network(following).get(action_value_key)
+        return next_target, next_online
+
+    def td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
+        """The target ``y`` given the bootstrap value of ``s'`` (``[..., 1]``): the value estimator's
+        ``value_estimate`` (with TD(0), ``r + gamma (1 - terminated) next_value``)."""
+        return self.value_estimator.value_estimate(
+            tensordict, target_params=self.target_value_network_params, next_value=next_value
+        )
 
     def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, weights: torch.Tensor | None) -> torch.Tensor:
         """The weighted loss reduced as ``DQNLoss`` does, or per group with ``group_dims``."""
@@ -186,109 +207,6 @@ class DelightDQNLoss(GateSettings, DQNLoss):
             return self._reduce_loss(value, tensordict=tensordict, weights=weights)
         mask = self._valid_mask(tensordict, like=value)
         return group_reduce(value, mask, self.group_dims, self.reduction, weights)
-
-    def _td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
-        """The value estimator's target ``y`` given the bootstrap value of ``s'``.
-
-        The default TD(0) estimator is evaluated here directly, ``r + gamma (1 - terminated) V(s')``
-        (its ``value_estimate`` costs several times the arithmetic); every other
-        estimator, or TD(0) with reward averaging, goes through ``value_estimate``.
-        """
-        estimator = self.value_estimator
-        if is_plain_estimator(estimator, TD0Estimator):
-            keys = estimator.tensor_keys
-            reward = tensordict.get(("next", keys.reward))
-            terminated = tensordict.get(("next", keys.terminated), None)
-            if terminated is None:
-                terminated = tensordict.get(("next", keys.done))
-            # A terminal transition bootstraps exactly 0, even from a non-finite value.
-            return reward + (estimator.gamma * next_value).masked_fill_(terminated, 0.0)
-        return estimator.value_estimate(
-            tensordict, target_params=self.target_value_network_params, next_value=next_value
-        )
-
-    def _online_values(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """``Q(s, .)`` with its graph, from the Q-network's module called directly."""
-        module, in_key, _ = self._plain_q
-        return module.forward(tensordict.get(in_key))  # its hooks checked: has_hooks
-
-    def _next_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """``(Q_target(s', .), Q(s', .))`` (the first is the online network's without ``delay_value``; the
-        second is None where neither double DQN nor it needs it), called directly; under no-grad."""
-        module, in_key, _ = self._plain_q
-        next_obs = tensordict.get(("next", in_key))
-        next_online = module.forward(next_obs) if self.double_dqn or not self.delay_value else None
-        if not self.delay_value:
-            return next_online, next_online
-        return self._target_module().forward(next_obs), next_online
-
-    def _target_module(self) -> nn.Module:
-        """A copy of the Q-network whose weights *are* the target parameters.
-
-        Target updaters and ``load_state_dict`` write those tensors in place, so the
-        copy follows them; moving the loss (``.to``, ``.double``, ...) or loading a
-        state dict drops it, to be rebuilt on the next call. Swapping parameters in and
-        out on every call, as ``DQNLoss`` does, costs more than the forward itself.
-        """
-        cached = self.__dict__.get("_target_copy")
-        if cached is not None:
-            return cached
-        module, _, prefix = self._plain_q
-        copy = deepcopy(module)
-        for name, tensor in self.target_value_network_params.get(prefix).flatten_keys(".").items():
-            owner_name, _, attr = name.rpartition(".")
-            owner = copy.get_submodule(owner_name)
-            store = owner._parameters if attr in owner._parameters else owner._buffers
-            store[attr] = tensor  # a plain (detached) tensor, bypassing Parameter checks
-        # Kept out of the module tree: not a submodule, not in state_dict or parameters().
-        self.__dict__["_target_copy"] = copy
-        return copy
-
-    def _apply(self, *args, **kwargs):
-        self.__dict__.pop("_target_copy", None)
-        return super()._apply(*args, **kwargs)
-
-    def load_state_dict(self, *args, **kwargs):
-        self.__dict__.pop("_target_copy", None)
-        return super().load_state_dict(*args, **kwargs)
-
-    def __setstate__(self, state) -> None:
-        # A copy (copy.deepcopy, unpickling) restores the Q-network and the loss's
-        # parameters as separate tensors; the direct path calls the network itself, so
-        # its parameters must be the loss's again, or the copy would train nothing.
-        super().__setstate__(state)
-        self.__dict__.pop("_target_copy", None)
-        if self._plain_q is not None:
-            self.value_network_params.to_module(self.value_network)
-
-    def _online_values_tensordict(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """``Q(s, .)`` with its graph, through the Q-network's TensorDict interface."""
-        current = tensordict.select(*self.value_network.in_keys, strict=False).copy()
-        with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
-            return self.value_network(current).get(self.tensor_keys.action_value)
-
-    def _next_values_tensordict(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`_next_values` through the Q-network's TensorDict interface, under no-grad."""
-        action_value_key = self.tensor_keys.action_value
-        following = step_mdp(tensordict.select("next", strict=False), keep_other=False)
-        with self.value_network_params.data.to_module(self.value_network, preserve_module_state=False):
-            next_online = self.value_network(following.copy()).get(action_value_key)
-        if not self.delay_value:
-            return next_online, next_online
-        with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
-            next_target = self.value_network(following.copy()).get(action_value_key)
-        return next_target, next_online
-
-
-def td_loss(delta: torch.Tensor, loss_function: str) -> torch.Tensor:
-    """Per-sample ``loss_function(Q - y)``, as TorchRL's ``distance_loss(Q, y)``, from the TD error."""
-    if loss_function == "l2":
-        return delta.square()
-    if loss_function == "l1":
-        return delta.abs()
-    if loss_function == "smooth_l1":
-        return torch.nn.functional.smooth_l1_loss(delta, torch.zeros_like(delta), reduction="none")
-    raise NotImplementedError(f"Unknown loss {loss_function}.")
 
 
 def _action_picker(action: torch.Tensor, action_space: str, values_like: torch.Tensor):
@@ -298,22 +216,3 @@ def _action_picker(action: torch.Tensor, action_space: str, values_like: torch.T
         return lambda values: values.gather(-1, index).squeeze(-1)
     one_hot = action.to(values_like.dtype)
     return lambda values: (values * one_hot).sum(-1)
-
-
-def _find_plain_q_network(value_network) -> tuple[nn.Module, str, tuple] | None:
-    """The ``nn.Module`` inside a standard ``QValueActor``, its observation key and param prefix.
-
-    None where the network is anything else (several inputs, an action mask, a head that
-    is not a plain module, :func:`~torchrl_delight.objectives.common.plain_module`), which
-    then goes through the TensorDict interface.
-    """
-    if not isinstance(value_network, QValueActor) or len(value_network.module) != 2:
-        return None
-    head, qvalue = value_network.module
-    plain = plain_module(head)
-    if plain is None or not isinstance(qvalue, QValueModule) or qvalue.action_mask_key is not None:
-        return None
-    module, in_key, out_key = plain
-    if out_key != qvalue.in_keys[0]:
-        return None
-    return module, in_key, ("module", "0", "module")

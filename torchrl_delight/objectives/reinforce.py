@@ -7,15 +7,10 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase, is_tensor_collection
-from tensordict.nn import CompositeDistribution, ProbabilisticTensorDictModule, ProbabilisticTensorDictSequential, dispatch
+from tensordict.nn import CompositeDistribution, dispatch
 from torchrl.objectives import ReinforceLoss
-from torchrl.objectives.utils import _maybe_get_or_select, _sum_td_features, distance_loss
-from torchrl.objectives.value import TD1Estimator
 
-from torchrl_delight.objectives.common import (
-    DIAGNOSTIC_KEYS, GateSettings, group_reduce, has_hooks, is_plain_estimator, loss_output, plain_module,
-)
-from torchrl_delight.objectives.returns import td1_returns
+from torchrl_delight.objectives.common import DIAGNOSTIC_KEYS, GateSettings, group_reduce
 from torchrl_delight.gate import (
     broadcast_groups,
     check_gate_arguments,
@@ -99,6 +94,14 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
     density exceeded 1, ``l < 0``, before clipping) and ``surprisal_clipped_fraction``
     (the share that ``surprisal_clip`` clipped).
 
+    One update, as :meth:`forward` runs it: the advantage (:meth:`estimate_advantage`:
+    the batch's, or the value estimator's), the log-probabilities and entropy
+    (:meth:`log_prob_and_entropy`, from :meth:`policy_distribution`), optional
+    standardisation (:func:`~torchrl_delight.gate.standardize`), surprisal, delight and
+    the gate (:mod:`torchrl_delight.gate`), the critic's loss (``ReinforceLoss.loss_critic``)
+    and the reductions. A subclass may compute any of those three steps its own way
+    (e.g. for networks it knows), with the same results.
+
     Examples:
         >>> import torch
         >>> from torch import nn
@@ -167,17 +170,13 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         self.surprisal_clip = surprisal_clip
         self.normalize_advantage = self._normalize_setting(normalize_advantage)
         self.surprisal_pairing, self.entropy_bonus = surprisal_pairing, entropy_bonus
-        # Networks that are one module on one tensor are called directly (same numbers, less overhead).
-        self._plain_critic = plain_module(self.critic_network) if self.critic_network is not None else None
-        self._plain_actor = _plain_actor(self.actor_network)
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        advantage, value = self._advantage(tensordict)
-        advantage = advantage.detach()
+        advantage = self.estimate_advantage(tensordict).detach()
         diagnose = self._computes_diagnostics
         matched = self.entropy_bonus == "matched"
-        log_prob, entropy = self._log_prob_and_entropy(tensordict, with_entropy=diagnose or matched)
+        log_prob, entropy = self.log_prob_and_entropy(tensordict, with_entropy=diagnose or matched)
         if log_prob.shape == advantage.shape[:-1]:
             log_prob = log_prob.unsqueeze(-1)
         mask = self._valid_mask(tensordict, like=log_prob)
@@ -195,7 +194,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             beta = self._matched_entropy_coefficient(advantage, temperature, mask)
             loss_actor = loss_actor - beta * _per_sample_entropy(entropy, log_prob)
 
-        loss_value, value_clip_fraction = self._critic_loss(tensordict, value)
+        loss_value, value_clip_fraction = self.loss_critic(tensordict)
         losses = {"loss_actor": loss_actor, "loss_value": loss_value}
         out = {name: self._reduced(value, tensordict, mask) for name, value in losses.items()}
         if value_clip_fraction is not None and not self.group_dims:  # one number for the whole batch: not per group
@@ -209,7 +208,20 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
                 surprisal_clipped_fraction=clipped.to(weight.dtype),
             ))
             out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
-        return loss_output(self._selected(out))
+        return TensorDict(self._selected(out), batch_size=[])
+
+    def estimate_advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The advantage ``A``: the batch's own, if it has one (as ``ReinforceLoss`` reuses it), else
+        the value estimator's, which also writes its value target and state value into ``tensordict``."""
+        advantage = tensordict.get(self.tensor_keys.advantage, None)
+        if advantage is None:
+            self.value_estimator(
+                tensordict,
+                params=self.critic_network_params.detach() if self.functional else None,
+                target_params=self.target_critic_network_params if self.functional else None,
+            )
+            advantage = tensordict.get(self.tensor_keys.advantage)
+        return advantage
 
     def _matched_entropy_coefficient(self, advantage, eta, mask) -> torch.Tensor:
         """``beta = E[A^2] / (2 eta)`` per group, detached: the entropy weight the gate's linear regime implies.
@@ -248,101 +260,15 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         standardized = standardize(advantage, mask, group_dims=self.group_dims)
         return torch.where(broadcast_groups(flags, advantage), standardized, advantage)
 
-    def _advantage(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The advantage, and ``V(s)`` with its graph where computing it gave one (see :meth:`_critic_loss`)."""
-        # As in ReinforceLoss: an advantage already in the batch is reused.
-        advantage = tensordict.get(self.tensor_keys.advantage, None)
-        estimator = self.value_estimator
-        direct = (
-            not self.delay_value and is_plain_estimator(estimator, TD1Estimator) and estimator.value_network is self.critic_network
-        )
-        if advantage is None and direct:
-            value = self._write_td1_advantage(tensordict)
-            return tensordict.get(self.tensor_keys.advantage), value
-        if advantage is None:
-            self.value_estimator(
-                tensordict,
-                params=self.critic_network_params.detach() if self.functional else None,
-                target_params=self.target_critic_network_params if self.functional else None,
-            )
-            advantage = tensordict.get(self.tensor_keys.advantage)
-        return advantage, None
-
-    def _critic_loss(self, tensordict: TensorDictBase, value: torch.Tensor | None):
-        """``ReinforceLoss.loss_critic``'s loss; from ``value`` (``V(s)`` with its graph) without calling the critic again."""
-        if value is None or self.clip_value:
-            return self.loss_critic(tensordict)
-        target = tensordict.get(self.tensor_keys.value_target)
-        return distance_loss(target, value, loss_function=self.loss_critic_type), None
-
-    def _write_td1_advantage(self, tensordict: TensorDictBase) -> torch.Tensor | None:
-        """What the plain TD(1) estimator writes (advantage, value target, state value), computed directly.
-
-        ``V(s)`` comes from one critic call on the batch; ``V(s')`` only where a return
-        bootstraps from it (a trajectory cut short, and the batch's last step), which
-        on whole episodes is a handful of states. The returns come from :func:`td1_returns`.
-        Where the critic is called with its own parameters (``functional=False``) and
-        gradients are on, ``V(s)`` keeps its graph and is returned, so that the critic's
-        loss reuses it; otherwise None.
-        """
-        keys = self.value_estimator.tensor_keys
-        time_dim = tensordict.ndim - 1
-        reward = tensordict.get(("next", keys.reward))
-        done = tensordict.get(("next", keys.done))
-        terminated = tensordict.get(("next", keys.terminated), None)
-        terminated = done if terminated is None else terminated
-        reused = not self.functional and torch.is_grad_enabled()
-        with contextlib.nullcontext() if reused else torch.no_grad(), (
-            self.critic_network_params.detach().to_module(self.critic_network)
+    def policy_distribution(self, tensordict: TensorDictBase):
+        """The actor's distribution on ``tensordict`` (``get_dist``, with the loss's parameters where
+        ``functional``); the actor writes the distribution's parameters into ``tensordict``."""
+        with (
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
             if self.functional
             else contextlib.nullcontext()
         ):
-            value_with_graph = self._state_values(tensordict, keys.value)
-            value = value_with_graph.detach()
-            with torch.no_grad():
-                next_value = self._bootstrap_values(tensordict.get("next"), done & ~terminated, value, time_dim)
-        target = td1_returns(
-            reward, next_value, done, terminated, float(self.value_estimator.gamma), time_dim=time_dim - reward.ndim
-        )
-        tensordict.set(keys.value_target, target)
-        tensordict.set(keys.advantage, target - value)
-        tensordict.set(keys.value, value)
-        return value_with_graph if reused else None
-
-    def _bootstrap_values(self, following: TensorDictBase, cut: torch.Tensor, like: torch.Tensor, time_dim: int):
-        """``V(s')`` where TD(1) reads it (``cut`` steps and the last one), zero elsewhere."""
-        needed = cut.squeeze(-1).clone()
-        needed[..., -1] = True
-        count = int(needed.sum(-1).max())
-        # Per trajectory row, the needed time steps first (a stable sort keeps their order).
-        index = torch.argsort((~needed).to(torch.int8), dim=-1, stable=True)[..., :count]
-        gathered = {}
-        for key in self.critic_network.in_keys:
-            source = following.get(key)
-            features = source.shape[time_dim + 1 :]
-            spread = index.reshape(*index.shape, *(1,) * len(features)).expand(*index.shape, *features)
-            gathered[key] = torch.gather(source, time_dim, spread)
-        # The checked constructor: the critic's in_keys may be nested (TensorDict._new_unsafe would not nest them).
-        values = self._state_values(TensorDict(gathered, batch_size=index.shape), self.value_estimator.tensor_keys.value)
-        spread = index.reshape(*index.shape, *(1,) * (values.ndim - index.ndim)).expand_as(values)
-        return torch.zeros_like(like).scatter(time_dim, spread, values)
-
-    def _state_values(self, states: TensorDictBase, value_key) -> torch.Tensor:
-        """The critic's ``value_key`` output on ``states``, called directly where it is a plain module."""
-        plain = self._plain_critic
-        if plain is not None and plain[2] == value_key and not has_hooks(self.critic_network, plain[0]):
-            module, in_key, _ = plain
-            return module.forward(states.get(in_key))
-        return self.critic_network(states.select(*self.critic_network.in_keys)).get(value_key)
-
-    def _policy(self, tensordict: TensorDictBase):
-        """The actor's distribution on ``tensordict``, whose parameters it writes there (as ``get_dist`` does)."""
-        plain = self._plain_actor
-        if plain is None or has_hooks(self.actor_network, *self.actor_network.module, plain[0]):
             return self.actor_network.get_dist(tensordict)
-        head, in_key, out_key, probabilistic = plain
-        tensordict.set(out_key, head.forward(tensordict.get(in_key)))
-        return probabilistic.get_dist(tensordict)
 
     def _reduced(self, value: torch.Tensor, tensordict: TensorDictBase, mask: torch.Tensor | None) -> torch.Tensor:
         """A per-sample loss reduced as ``ReinforceLoss`` does, or per group with ``group_dims``."""
@@ -350,21 +276,21 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
             return self._reduce_loss(value, tensordict).squeeze(-1)
         return group_reduce(value, mask, self.group_dims, self.reduction)
 
-    def _log_prob_and_entropy(self, tensordict: TensorDictBase, with_entropy: bool = True):
-        """Log-probabilities of the taken actions, and the policy's entropy (None if not wanted or not defined)."""
-        with (
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False)
-            if self.functional
-            else contextlib.nullcontext()
-        ):
-            dist = self._policy(tensordict)
+    def log_prob_and_entropy(self, tensordict: TensorDictBase, with_entropy: bool = True):
+        """``log pi(a|s)`` of the batch's actions, and the policy's entropy ``H(pi(.|s))`` (None if not
+        wanted or not defined); a composite distribution's are summed over its parts."""
+        dist = self.policy_distribution(tensordict)
         if isinstance(dist, CompositeDistribution):
             action = tensordict
         else:
-            action = _maybe_get_or_select(tensordict, self.tensor_keys.action)
+            action_key = self.tensor_keys.action
+            action = (
+                tensordict.select(*action_key) if isinstance(action_key, list)
+                else tensordict.get(action_key, as_padded_tensor=True)
+            )
         log_prob = dist.log_prob(action)
         if is_tensor_collection(log_prob):
-            log_prob = _sum_td_features(log_prob)
+            log_prob = log_prob.sum(dim="feature", reduce=True)
         if not with_entropy:
             return log_prob, None
         try:
@@ -372,23 +298,8 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
         except (NotImplementedError, AttributeError, TypeError):
             entropy = None
         if entropy is not None and is_tensor_collection(entropy):
-            entropy = _sum_td_features(entropy)
+            entropy = entropy.sum(dim="feature", reduce=True)
         return log_prob, entropy
-
-
-def _plain_actor(actor) -> tuple | None:
-    """``(head, in_key, out_key, probabilistic)`` for an actor that is a plain module (see
-    :func:`~torchrl_delight.objectives.common.plain_module`) writing the parameters of one
-    distribution module, as ``ProbabilisticActor(TensorDictModule(net, ...), ...)`` is; else None."""
-    if not isinstance(actor, ProbabilisticTensorDictSequential) or actor.return_composite or len(actor.module) != 2:
-        return None
-    head, probabilistic = actor.module
-    plain = plain_module(head)
-    if plain is None or getattr(type(probabilistic), "get_dist", None) is not ProbabilisticTensorDictModule.get_dist:
-        return None
-    if list(probabilistic.in_keys) != [plain[2]]:
-        return None
-    return (*plain, probabilistic)
 
 
 def _per_sample_entropy(entropy: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:

@@ -59,16 +59,26 @@ class StackedMLP(nn.Module):
         bias = torch.empty(1, fan_out).uniform_(-bound, bound, generator=generator)
         return weight, bias
 
+    # The weights in the order :meth:`forward_with` takes them (the names of the parameters).
+    weight_names = ("weight1", "bias1", "weight2", "bias2")
+
     @property
     def members(self) -> int:
         return self.weight1.shape[0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.forward_with(x, (self.weight1, self.bias1, self.weight2, self.bias2))
+
+    @staticmethod
+    def forward_with(x: torch.Tensor, weights) -> torch.Tensor:
+        """:meth:`forward` with other weights, ``(weight1, bias1, weight2, bias2)`` shaped as this
+        module's (:attr:`weight_names`): e.g. a target network's, held as a loss's tensors."""
+        weight1, bias1, weight2, bias2 = weights
         shape = x.shape
         if x.ndim < 3:
-            x = x.reshape(self.members, 1, shape[-1])
-        hidden = torch.baddbmm(self.bias1, x, self.weight1.mT).relu_()
-        out = torch.baddbmm(self.bias2, hidden, self.weight2.mT)
+            x = x.reshape(weight1.shape[0], 1, shape[-1])
+        hidden = torch.baddbmm(bias1, x, weight1.mT).relu_()
+        out = torch.baddbmm(bias2, hidden, weight2.mT)
         return out.reshape(*shape[:-1], out.shape[-1]) if len(shape) < 3 else out
 
     def acting_forward(self):
@@ -184,6 +194,18 @@ def acting_policy(actor: ProbabilisticActor):
         return bounded_loc(torch.from_numpy(forward(x))), log_scale.exp()
 
     return act
+
+
+def distribution_inputs(actor: ProbabilisticActor, observation: torch.Tensor) -> dict[str, torch.Tensor]:
+    """What the actor's network writes for its distribution, from ``observation``, by calling the
+    study's modules themselves: ``{"logits": ...}`` for :func:`make_actor`'s actor,
+    ``{"loc": ..., "scale": ...}`` for :func:`make_gaussian_actor`'s (the keys its distribution reads)."""
+    inner = actor.module[0]
+    if not isinstance(inner, TensorDictSequential):
+        return {inner.out_keys[0]: inner.module(observation)}
+    mean, scale = inner.module
+    loc, spread = scale.module(mean.module(observation))
+    return dict(zip(scale.out_keys, (loc, spread)))
 
 
 def make_critic(n_obs: int, hidden: int, seeds: list[int]) -> ValueOperator:

@@ -1,14 +1,30 @@
 """The study's losses built from a run's config: the two delight losses, and TorchRL's
-ClipPPOLoss for the PPO reference arm."""
+ClipPPOLoss for the PPO reference arm.
+
+The delight losses are the library's, as subclasses for the study's own networks
+(:mod:`torchrl_delight.study.modules`: a :class:`~torchrl_delight.study.modules.StackedMLP`
+per network). Knowing those networks, they call them as modules, or from their weights
+(:meth:`~torchrl_delight.study.modules.StackedMLP.forward_with`: the DQN target network),
+instead of through their TensorDict interface with parameters swapped in, and DPG's TD(1)
+on whole episodes is computed directly instead of by TorchRL's value estimator. The
+numbers are the library losses' (tests/test_dqn_loss.py, tests/test_reinforce_loss.py);
+``benchmarks/dqn_update.py`` and ``benchmarks/pg_update.py`` time each against its
+library loss.
+"""
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from omegaconf import DictConfig
+from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
+from torchrl.objectives.utils import distance_loss
+from torchrl.objectives.value import TD1Estimator
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 from torchrl_delight.study.config import surprisal_clip
+from torchrl_delight.study.modules import StackedMLP, distribution_inputs, q_module
 
 
 def per_member(values: list):
@@ -16,7 +32,187 @@ def per_member(values: list):
     return values[0] if all(value == values[0] for value in values) else list(values)
 
 
-def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> DelightReinforceLoss:
+def per_member_number(values: list[float]) -> float | torch.Tensor:
+    """A number setting (threshold) for a population: the number all members share, or a tensor of theirs."""
+    shared = per_member(values)
+    return torch.tensor(shared) if isinstance(shared, list) else shared
+
+
+def plain_estimator(estimator, kind) -> bool:
+    """``estimator`` is TorchRL's ``kind`` itself (not a subclass), without reward averaging."""
+    return type(estimator) is kind and not estimator.average_rewards
+
+
+def td1_returns(
+    reward: torch.Tensor,
+    next_value: torch.Tensor,
+    done: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    time_dim: int,
+) -> torch.Tensor:
+    """TorchRL's TD(1) return, ``vec_td1_return_estimate`` semantics, along ``time_dim``.
+
+    Backwards in time: ``G_t = r_t + gamma (1 - terminated_t) X_t``, where ``X_t`` is
+    ``V(s'_t)`` where the trajectory ends without terminating (``done`` but not
+    ``terminated``: truncation) and at the last step of the batch, and ``G_{t+1}``
+    otherwise. So a batch of whole episodes gives each step its discounted
+    return-to-go, bootstrapped only where an episode was cut short.
+
+    Args:
+        reward, next_value, done, terminated: tensors of one shape (``[*batch, T, *F]``).
+        gamma: the discount, a number.
+        time_dim: the time dimension (negative, counted from the end).
+
+    Examples:
+        >>> import torch
+        >>> reward = torch.ones(1, 3, 1)
+        >>> end = torch.tensor([False, False, True]).reshape(1, 3, 1)
+        >>> td1_returns(reward, torch.zeros(1, 3, 1), end, end, gamma=0.5, time_dim=-2).flatten().tolist()
+        [1.75, 1.5, 1.0]
+    """
+    # The recursion runs in float64 on the CPU: G_t = bias_t + carry_t * G_{t+1}.
+    as_array = lambda x: np.moveaxis(x.detach().to("cpu", torch.float64).numpy(), time_dim, 0)  # noqa: E731
+    reward_a, next_a = as_array(reward), as_array(next_value)
+    done_a, terminated_a = as_array(done.to(torch.float64)), as_array(terminated.to(torch.float64))
+    discount = gamma * (1.0 - terminated_a)
+    cut = done_a * (1.0 - terminated_a)  # episode ended without terminating: bootstrap V(s')
+    bias = reward_a + discount * cut * next_a
+    carry = discount * (1.0 - cut)
+    out = np.zeros_like(reward_a)
+    # Past the last step that does not terminate, every return is its reward alone.
+    live = np.flatnonzero(terminated_a.reshape(terminated_a.shape[0], -1).min(axis=1) < 1)
+    last = int(live[-1]) + 1 if len(live) else 0
+    out[last:] = reward_a[last:]
+    following = out[last] if last < len(out) else next_a[-1]
+    for t in range(last - 1, -1, -1):
+        following = out[t] = bias[t] + carry[t] * following
+    return torch.from_numpy(np.moveaxis(out, 0, time_dim)).to(device=reward.device, dtype=reward.dtype)
+
+
+class StudyReinforceLoss(DelightReinforceLoss):
+    """:class:`~torchrl_delight.DelightReinforceLoss` for the study's actor and critic
+    (:func:`~torchrl_delight.study.modules.make_policy`, :func:`~torchrl_delight.study.modules.make_critic`),
+    with the networks' own parameters (``functional=False``): the same losses and gradients.
+
+    The policy's distribution is built from the study's modules called directly
+    (:func:`~torchrl_delight.study.modules.distribution_inputs`); with a plain TD(1)
+    estimator, the advantage is computed directly: ``V(s)`` from one critic call,
+    ``V(s')`` only where a return bootstraps from it (an episode cut short, and the
+    batch's last step: on whole episodes a handful of states) and the returns from
+    :func:`td1_returns`, and the critic's loss reuses that ``V(s)`` with its graph
+    instead of calling the critic again. Batches are ``[K, T]`` (a population's members
+    first, ``group_dims=1``), as the study's collectors give them.
+    """
+
+    def __init__(self, actor_network, critic_network, **kwargs) -> None:
+        if kwargs.get("functional", True):
+            raise ValueError("StudyReinforceLoss calls its networks with their own parameters: pass functional=False")
+        super().__init__(actor_network, critic_network, **kwargs)
+
+    def policy_distribution(self, tensordict: TensorDictBase):
+        observation = tensordict.get(self.actor_network.in_keys[0])
+        for key, value in distribution_inputs(self.actor_network, observation).items():
+            tensordict.set(key, value)  # as the actor's TensorDict call writes them
+        return self.actor_network.module[-1].get_dist(tensordict)
+
+    def estimate_advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
+        vars(self).pop("_state_value", None)  # an earlier call's, if that call stopped before loss_critic
+        estimator = self.value_estimator
+        if (
+            tensordict.get(self.tensor_keys.advantage, None) is not None
+            or not plain_estimator(estimator, TD1Estimator) or estimator.value_network is not self.critic_network
+        ):
+            return super().estimate_advantage(tensordict)
+        keys = estimator.tensor_keys
+        time_dim = tensordict.ndim - 1
+        reward = tensordict.get(("next", keys.reward))
+        done = tensordict.get(("next", keys.done))
+        terminated = tensordict.get(("next", keys.terminated), None)
+        terminated = done if terminated is None else terminated
+        critic, (observation_key,) = self.critic_network.module, self.critic_network.in_keys
+        value_with_graph = critic(tensordict.get(observation_key))  # with its graph where gradients are on
+        value = value_with_graph.detach()
+        with torch.no_grad():
+            cut = done & ~terminated
+            next_value = bootstrap_values(critic, tensordict.get(("next", observation_key)), cut, value, time_dim)
+        target = td1_returns(reward, next_value, done, terminated, float(estimator.gamma), time_dim - reward.ndim)
+        advantage = target - value
+        tensordict.set(keys.value_target, target)
+        tensordict.set(keys.advantage, advantage)
+        tensordict.set(keys.value, value)
+        # For loss_critic, this call's V(s) with its graph (the instance dict: nn.Module's setattr is slower).
+        vars(self)["_state_value"] = value_with_graph if value_with_graph.requires_grad else None
+        return advantage
+
+    def loss_critic(self, tensordict: TensorDictBase):
+        """``ReinforceLoss.loss_critic``'s loss, from the critic called directly (from the ``V(s)``
+        :meth:`estimate_advantage` just computed, where it did)."""
+        value = vars(self).pop("_state_value", None)
+        if self.clip_value:
+            return super().loss_critic(tensordict)
+        if value is None:
+            critic, (observation_key,) = self.critic_network.module, self.critic_network.in_keys
+            value = critic(tensordict.get(observation_key))
+        target = tensordict.get(self.tensor_keys.value_target)
+        return distance_loss(target, value, loss_function=self.loss_critic_type), None
+
+
+def bootstrap_values(
+    critic, next_observation: torch.Tensor, cut: torch.Tensor, like: torch.Tensor, time_dim: int
+) -> torch.Tensor:
+    """``V(s')`` where TD(1) reads it (``cut`` steps and each row's last one), zero elsewhere, shaped like ``like``."""
+    needed = cut.squeeze(-1).clone()
+    needed[..., -1] = True
+    count = int(needed.sum(-1).max())
+    # Per trajectory row, the needed time steps first (a stable sort keeps their order).
+    index = torch.argsort((~needed).to(torch.int8), dim=-1, stable=True)[..., :count]
+    features = next_observation.shape[time_dim + 1 :]
+    spread = index.reshape(*index.shape, *(1,) * len(features)).expand(*index.shape, *features)
+    values = critic(torch.gather(next_observation, time_dim, spread))
+    spread = index.reshape(*index.shape, *(1,) * (values.ndim - index.ndim)).expand_as(values)
+    return torch.zeros_like(like).scatter(time_dim, spread, values)
+
+
+class StudyDQNLoss(DelightDQNLoss):
+    """:class:`~torchrl_delight.DelightDQNLoss` for the study's Q-network
+    (:func:`~torchrl_delight.study.modules.make_q_network`): the same loss, priorities and gradients.
+
+    Its :class:`~torchrl_delight.study.modules.StackedMLP` is evaluated from the loss's
+    weights (:meth:`~torchrl_delight.study.modules.StackedMLP.forward_with`), the online
+    network's and the target's, with no parameters swapped into the module and no
+    TensorDict call. The target ``y`` is the library's (the value estimator's
+    ``value_estimate``): computing TD(0) here saved about 2% of an update, within the
+    benchmark's noise (``benchmarks/dqn_update.py``), so it was not kept.
+    """
+
+    def __init__(self, value_network, **kwargs) -> None:
+        super().__init__(value_network, **kwargs)
+        network = q_module(self.value_network)
+        (self._observation_key,) = self.value_network.in_keys
+        # Where the network's weights sit in the loss's parameters (and in its target parameters).
+        self._weights_at = tuple(next(name for name, m in self.value_network.named_modules() if m is network).split("."))
+
+    def _weights(self, params: TensorDictBase) -> list[torch.Tensor]:
+        """The network's weights in ``params`` (the loss's or the target's), as ``forward_with`` takes them."""
+        weights = params.get(self._weights_at)  # one nested lookup, then plain ones: half the cost of four nested
+        return [weights.get(name) for name in StackedMLP.weight_names]
+
+    def action_values(self, tensordict: TensorDictBase) -> torch.Tensor:
+        observation = tensordict.get(self._observation_key)
+        return StackedMLP.forward_with(observation, self._weights(self.value_network_params))
+
+    def next_action_values(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
+        following = tensordict.get(("next", self._observation_key))
+        next_online = None
+        if self.double_dqn or not self.delay_value:
+            next_online = StackedMLP.forward_with(following, self._weights(self.value_network_params))
+        if not self.delay_value:
+            return next_online, next_online
+        return StackedMLP.forward_with(following, self._weights(self.target_value_network_params)), next_online
+
+
+def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> StudyReinforceLoss:
     """One loss for a population's members (a batch's first dimension): each its own eta,
     threshold, gate kind and advantage standardisation.
 
@@ -24,12 +220,12 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> DelightRe
     :func:`~torchrl_delight.study.envs.describe`'s (``surprisal_clip=auto`` reads it).
     """
     method = cfgs[0].method
-    loss = DelightReinforceLoss(
+    loss = StudyReinforceLoss(
         actor,
         critic,
         eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
         gate=per_member([cfg.method.gate for cfg in cfgs]),
-        threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
+        threshold=per_member_number([float(cfg.method.threshold) for cfg in cfgs]),
         surprisal_clip=surprisal_clip(method, task),
         temperature=method.temperature,
         temperature_floor=float(method.temperature_floor),
@@ -48,14 +244,14 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> DelightRe
     return loss
 
 
-def make_dqn_loss(cfgs: list[DictConfig], q_network) -> DelightDQNLoss:
+def make_dqn_loss(cfgs: list[DictConfig], q_network) -> StudyDQNLoss:
     """One loss for a population's members (a batch's first dimension): each its own eta, threshold and gate kind."""
     method = cfgs[0].method
-    loss = DelightDQNLoss(
+    loss = StudyDQNLoss(
         q_network,
         eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
         gate=per_member([cfg.method.gate for cfg in cfgs]),
-        threshold=torch.tensor([float(cfg.method.threshold) for cfg in cfgs]),
+        threshold=per_member_number([float(cfg.method.threshold) for cfg in cfgs]),
         temperature=method.temperature,
         temperature_floor=float(method.temperature_floor),
         double_dqn=method.double_dqn,

@@ -1,0 +1,107 @@
+"""Cost of one DPG update (loss forward with diagnostics, backward, MemberAdam), one thread:
+the study's loss (``StudyReinforceLoss``, as train.py builds it) against the library's
+``DelightReinforceLoss`` with the same settings, on the study's own batches.
+
+    python benchmarks/pg_update.py
+    python benchmarks/pg_update.py --members 1 8 --envs 10 --rounds 7 --updates 200
+
+A batch is what train.py's collector gives a population of ``K`` members: each member's
+``--envs`` CartPole episodes (128-unit networks, freshly initialised, so about 20 steps
+each), side by side and concatenated along time, ``[K, T]``; TD(1) advantages, as the
+study's DPG. Each update takes a shallow copy of the batch (the losses write their
+advantage into it). The two losses alternate, the order flipped every round; prints
+medians in microseconds per update (and per member) and the study loss's time as a
+share of the library loss's (the median of the rounds' ratios).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("RL_WARNINGS", "False")
+
+import torch  # noqa: E402
+from torchrl.objectives import ValueEstimators  # noqa: E402
+
+from torchrl_delight import DelightReinforceLoss  # noqa: E402
+from torchrl_delight.study.collectors import FastEpisodeCollector  # noqa: E402
+from torchrl_delight.study.modules import acting_policy, make_critic, make_policy  # noqa: E402
+from torchrl_delight.study.trainers.losses import StudyReinforceLoss  # noqa: E402
+from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads  # noqa: E402
+
+HIDDEN, GAMMA = 128, 0.99
+CARTPOLE = {"observation_size": 4, "n_actions": 2}
+
+
+def update_step(loss_class, members: int, envs: int):
+    """train.py's DPG update of ``members`` runs with ``loss_class``, on one collected batch; and that batch's shape."""
+    seeds = list(range(members))
+    actor = make_policy(CARTPOLE, HIDDEN, seeds)
+    critic = make_critic(4, HIDDEN, seeds)
+    loss = loss_class(
+        actor, critic, eta=torch.ones(members), gate="sigmoid", threshold=0.0, loss_critic_type="l2",
+        group_dims=1, functional=False,
+    )
+    loss.make_value_estimator(ValueEstimators.TD1, gamma=GAMMA)
+    optimizer = MemberAdam([(actor.parameters(), 1e-3), (critic.parameters(), 1e-3)], members)
+    collector = FastEpisodeCollector("CartPole-v1", acting_policy(actor), seeds, envs)
+    batch, _ = collector.collect([envs] * members)
+    collector.close()
+
+    def step():
+        out = loss(batch.clone(False))
+        clear_grads(optimizer)
+        (out["loss_actor"].sum() + out["loss_value"].sum()).backward()
+        optimizer.step()
+        return out
+
+    return step, tuple(batch.shape)
+
+
+def measure(steps: dict, rounds: int, updates: int) -> dict[str, list[float]]:
+    """Microseconds per update of each step, per round; the order flips every round."""
+    samples = {name: [] for name in steps}
+    for round_index in range(rounds):
+        order = list(steps.items())
+        for name, step in order if round_index % 2 == 0 else order[::-1]:  # neither side always runs first
+            for _ in range(max(updates // 10, 5)):
+                step()
+            start = time.perf_counter()
+            for _ in range(updates):
+                step()
+            samples[name].append((time.perf_counter() - start) / updates * 1e6)
+    return samples
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--members", type=int, nargs="+", default=[1, 8])
+    parser.add_argument("--envs", type=int, default=10, help="episodes per member per batch")
+    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--updates", type=int, default=200, help="timed updates per round and loss")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    results = {}
+    for members in args.members:
+        torch.manual_seed(0)
+        library, shape = update_step(DelightReinforceLoss, members, args.envs)
+        study, _ = update_step(StudyReinforceLoss, members, args.envs)
+        samples = measure({"library": library, "study": study}, args.rounds, args.updates)
+        ratios = [s / lib for s, lib in zip(samples["study"], samples["library"])]
+        medians = {name: statistics.median(values) for name, values in samples.items()}
+        print(f"K={members}, batch {list(shape)}:")
+        for name, median in medians.items():
+            print(f"  {name:8s} {median:8.0f} us/update  {median / members:8.0f} us/member")
+        print(f"  study / library: x{statistics.median(ratios):.2f} (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
+        results[members] = {**medians, "ratio": statistics.median(ratios), "shape": shape}
+    return results
+
+
+if __name__ == "__main__":
+    main()
