@@ -8,8 +8,13 @@ iterations; :class:`Harness` does the rest, the same for every family::
     optimizer = harness.adam((actor.parameters(), lr), ...)
     books = harness.open(COLUMNS, tensors, optimizer, collector=collector)  # restores on resume
     for active in harness.iterations():                 # until no member is active
-        ...                                              # collect, update, log: books[k].log_episode
+        ...                                              # collect, update
+        harness.log(episodes, diagnostics)               # or books[k].log_episode(...)
     return harness.finish(collector)
+
+Due checkpoints are saved after each iteration, so an iteration only logs. A trainer
+that runs another's loop with a different loss (as a PPO-style arm can, through
+``ppo.train_ppo``'s ``make_loss`` and ``terms``) needs none of this written again.
 """
 
 from __future__ import annotations
