@@ -1,18 +1,27 @@
 """Cost of one DQN gradient step (forward + backward + Adam), batch 64, 128 units, one thread.
 
-    python benchmarks/dqn_update.py                  # every row
-    python benchmarks/dqn_update.py --rows study     # the study's loss against the library's only
+    python benchmarks/dqn_update.py                          # every group of rows
+    python benchmarks/dqn_update.py --rows study adam replay # some of them
 
-The same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it), TorchRL's
-``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
-``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam,
-``DelightDQNLoss`` without diagnostics with torch's fused Adam; and train.py's update
-(stacked Q-network, ``group_dims=1``, ``MemberAdam``, no diagnostics, a batch from the
-study's replay) for a population of 1 and of 8 (whose rows are per member), once with
-the study's loss (``StudyDQNLoss``, what train.py builds) and once with the library's
-``DelightDQNLoss`` with the same settings. Alternated, the order flipped every round, 7
-rounds of 500 updates; prints medians in microseconds, ratios to the first row, and the
-study loss's time as a share of the library loss's (the median of the rounds' ratios).
+``reference``: the same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it),
+TorchRL's ``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
+``torch.optim.Adam``'s default step; then plain torch with torch's fused Adam, and
+``DelightDQNLoss`` without diagnostics with torch's fused Adam.
+
+The other groups time train.py's update (stacked Q-network, ``group_dims=1``,
+``MemberAdam``, no diagnostics, a batch from the study's replay) for a population of 1
+and of 8 (whose rows are per member) against one change each:
+
+- ``study``: the study's loss (``StudyDQNLoss``, what train.py builds) against the
+  library's ``DelightDQNLoss`` with the same settings;
+- ``adam``: ``MemberAdam``'s step (torch's fused kernel called directly) against the same
+  step through the public ``torch.optim.adam.adam(fused=True)``;
+- ``replay``: each update samples its batch (``TransitionBuffer.sample``), built by
+  TensorDict's public constructor against its unchecked ``TensorDict._new_unsafe``.
+
+Alternated, the order flipped every round, 7 rounds of 500 updates; prints medians in
+microseconds, ratios to the first row, and each change's time as a share of
+train.py's (the median of the rounds' ratios).
 """
 
 from __future__ import annotations
@@ -37,9 +46,11 @@ from torchrl.objectives import DQNLoss  # noqa: E402
 
 from torchrl_delight import DelightDQNLoss  # noqa: E402
 from torchrl_delight.study.modules import make_q_network  # noqa: E402
+from torchrl_delight.study import replay  # noqa: E402
 from torchrl_delight.study.replay import TransitionBuffer  # noqa: E402
 from torchrl_delight.study.trainers.losses import StudyDQNLoss  # noqa: E402
 from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads  # noqa: E402
+from torch.optim.adam import adam  # noqa: E402
 
 BATCH, HIDDEN, GAMMA = 64, 128, 0.99
 
@@ -84,28 +95,64 @@ def torchrl_step(loss_class, optimizer_class=torch.optim.Adam, **kwargs):
     return step
 
 
-def replay_batch(members: int) -> TensorDict:
-    """A ``[members, BATCH]`` batch from the study's replay, filled with random CartPole-shaped transitions."""
+def filled_replay(members: int) -> TransitionBuffer:
+    """The study's replay for ``members``, filled with random CartPole-shaped transitions."""
     buffer = TransitionBuffer(1000, 4, seeds=list(range(members)))
     generator = torch.Generator().manual_seed(0)
     for t in range(1000):
         for k in range(members):
             obs, next_obs = torch.randn(2, 4, generator=generator).numpy()
             buffer.add(k, obs, t % 2, 1.0, next_obs, t % 50 == 49, False)
-    return buffer.sample(BATCH)
+    return buffer
 
 
-def population_step(members: int, loss_class=StudyDQNLoss):
-    """train.py's update of ``members`` runs at once (a solo run is a population of one), with ``loss_class``."""
+class PublicAdam(MemberAdam):
+    """``MemberAdam`` whose fused step goes through ``torch.optim.adam.adam(fused=True)`` (which
+    checks its arguments, groups the tensors by device and increments the counts) instead of
+    calling the kernel itself."""
+
+    def _adam(self, params, grads, exp_avgs, exp_avg_sqs, steps, lr: float) -> None:
+        before = [step - 1 for step in steps]  # fresh tensors: adam increments them in place
+        adam(params, grads, exp_avgs, exp_avg_sqs, [], before, fused=True, amsgrad=False, beta1=self.betas[0],
+             beta2=self.betas[1], lr=lr, weight_decay=0.0, eps=self.eps, maximize=False)
+
+
+def unchecked_tensordict(flat: dict, batch_size) -> TensorDict:
+    """``replay.nested_tensordict`` built without TensorDict's checks (its private constructor)."""
+    shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
+    nested: dict = {}
+    for key, tensor in flat.items():
+        node = nested
+        for part in key[:-1]:
+            node = node.setdefault(part, {})
+        node[key[-1]] = tensor
+
+    def build(node: dict) -> TensorDict:
+        return TensorDict._new_unsafe({k: build(v) if isinstance(v, dict) else v for k, v in node.items()}, batch_size=shape)
+
+    return build(nested)
+
+
+def population_step(members: int, loss_class=StudyDQNLoss, optimizer_class=MemberAdam, sample=None):
+    """train.py's update of ``members`` runs at once (a solo run is a population of one), with ``loss_class``
+    and ``optimizer_class``; ``sample``: each update samples its batch, built by that function."""
     loss = loss_class(make_q_network(4, 2, HIDDEN, list(range(members))), double_dqn=True, delay_value=True,
                       action_space="categorical", diagnostics=False, group_dims=1,
                       eta=torch.ones(members), threshold=0.0)
     loss.make_value_estimator(gamma=GAMMA)
     loss.loss_mask_key = None
-    optimizer = MemberAdam([(loss.parameters(), 1e-3)], members)
-    data = replay_batch(members)
+    optimizer = optimizer_class([(loss.parameters(), 1e-3)], members)
+    buffer = filled_replay(members)
+    fixed = buffer.sample(BATCH)
 
     def step():  # as trainers/dqn.py's gradient step, every member learning
+        data = fixed
+        if sample is not None:
+            built, replay.nested_tensordict = replay.nested_tensordict, sample
+            try:
+                data = buffer.sample(BATCH)
+            finally:
+                replay.nested_tensordict = built
         out = loss(data)
         clear_grads(optimizer)
         out.get("loss").sum().backward()
@@ -138,32 +185,46 @@ def plain_step(optimizer_class=torch.optim.Adam):
     return step
 
 
-PAIRS = [  # (library row, study row, members)
-    ("library loss (1 member)", "train.py's update (1 member)", 1),
-    ("library loss (8 members)", "train.py's update (8 members)", 8),
-]
+def groups() -> dict[str, tuple[dict, list]]:
+    """Each group's rows (name -> step) and its pairs (train.py's row, the changed row, members)."""
+    compared = {
+        "study": ("library loss", {"loss_class": DelightDQNLoss}),
+        "adam": ("torch.optim.adam.adam(fused=True)", {"optimizer_class": PublicAdam}),
+        "replay": ("sampled, private TensorDict build", {"sample": unchecked_tensordict}),
+    }
+    out = {"reference": ({
+        "plain torch": plain_step(),
+        "plain torch, fused Adam": plain_step(fused_adam),
+        "TorchRL DQNLoss": torchrl_step(DQNLoss),
+        "DelightDQNLoss": torchrl_step(DelightDQNLoss),
+        "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
+        "  no diagnostics, fused Adam": torchrl_step(DelightDQNLoss, fused_adam, diagnostics=False),
+    }, [])}
+    for group, (label, change) in compared.items():
+        rows, pairs = {}, []
+        for members in (1, 8):
+            size = f"{members} member" + ("s" if members > 1 else "")
+            base = f"train.py's update ({size})" if group != "replay" else f"sampled, public TensorDict ({size})"
+            rows[base] = population_step(members, sample=replay.nested_tensordict if group == "replay" else None)
+            rows[f"{label} ({size})"] = population_step(members, **change)
+            pairs.append((base, f"{label} ({size})", members))
+        out[group] = (rows, pairs)
+    return out
 
 
 def main(argv=None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--rows", choices=["all", "study"], default="all")
+    parser.add_argument("--rows", nargs="+", choices=["reference", "study", "adam", "replay"],
+                        default=["reference", "study", "adam", "replay"])
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--updates", type=int, default=500, help="timed updates per round and row")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    steps = {}
-    if args.rows == "all":
-        steps.update({
-            "plain torch": plain_step(),
-            "plain torch, fused Adam": plain_step(fused_adam),
-            "TorchRL DQNLoss": torchrl_step(DQNLoss),
-            "DelightDQNLoss": torchrl_step(DelightDQNLoss),
-            "  no diagnostics": torchrl_step(DelightDQNLoss, diagnostics=False),
-            "  no diagnostics, fused Adam": torchrl_step(DelightDQNLoss, fused_adam, diagnostics=False),
-        })
-    for library, study, members in PAIRS:
-        steps[library] = population_step(members, DelightDQNLoss)
-        steps[study] = population_step(members, StudyDQNLoss)
+    steps, pairs = {}, []  # a row two groups share (train.py's update) runs once
+    for group, (rows, group_pairs) in groups().items():
+        if group in args.rows:
+            steps.update(rows)
+            pairs += group_pairs
     samples = {name: [] for name in steps}
     for round_index in range(args.rounds):
         order = list(steps.items())
@@ -174,20 +235,19 @@ def main(argv=None) -> dict[str, float]:
             for _ in range(args.updates):
                 step()
             samples[name].append((time.perf_counter() - start) / args.updates * 1e6)
-    for library, study, members in PAIRS:  # per member
-        for name in (library, study):
-            samples[name] = [v / members for v in samples[name]]
+    per_member = {name: members for base, changed, members in pairs for name in (base, changed)}
+    for name, members in per_member.items():  # a population's rows: per member
+        samples[name] = [v / members for v in samples[name]]
     first = next(iter(samples))
-    base = statistics.median(samples[first])
+    reference = statistics.median(samples[first])
     medians = {}
     for name, values in samples.items():
         medians[name] = median = statistics.median(values)
-        print(f"{name:30s} {median:7.0f} us/update   x{median / base:.2f} of {first}")
-    for library, study, members in PAIRS:
-        ratios = [s / lib for s, lib in zip(samples[study], samples[library])]
-        print(f"study / library loss, {members} member(s): x{statistics.median(ratios):.2f} "
-              f"(rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
-        medians[f"ratio {members}"] = statistics.median(ratios)
+        print(f"{name:50s} {median:7.0f} us/update   x{median / reference:.2f} of {first}")
+    for base, changed, _ in pairs:
+        ratios = [c / b for c, b in zip(samples[changed], samples[base])]
+        medians[f"{changed} / {base}"] = ratio = statistics.median(ratios)
+        print(f"{changed} / {base}: x{ratio:.3f} (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
     return medians
 
 

@@ -18,8 +18,10 @@ from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer
 def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[int, ...]) -> TensorDict:
     """A TensorDict from ``{("next", "reward"): tensor, ...}`` whose tensors all lead with ``batch_size``.
 
-    Built without TensorDict's per-entry checks (half the cost of a checked build on
-    the per-update path); the layout is fixed and known to be consistent.
+    One call of TensorDict's (checked) constructor on the nested dict. Building it
+    without the checks (``TensorDict._new_unsafe``, a private constructor) saved about
+    60 us of a DQN update's 4-5 ms on a loaded machine (1-2%; ``benchmarks/dqn_update.py``
+    cannot resolve it), so the public one is used.
     """
     shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
     nested: dict = {}
@@ -28,13 +30,7 @@ def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[i
         for part in key[:-1]:
             node = node.setdefault(part, {})
         node[key[-1]] = tensor
-    return _build(nested, shape)
-
-
-def _build(nested: dict, shape: torch.Size) -> TensorDict:
-    return TensorDict._new_unsafe(
-        {k: _build(v, shape) if isinstance(v, dict) else v for k, v in nested.items()}, batch_size=shape
-    )
+    return TensorDict(nested, batch_size=shape)
 
 
 def transition_layout(obs_size: int) -> dict[tuple, tuple[tuple, np.dtype]]:

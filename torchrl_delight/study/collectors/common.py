@@ -33,10 +33,11 @@ def seeded_torchrl_env(env_id: str, reward_shaping: str, seed: int):
     """A TorchRL env whose first reset (the Collector's) is Gymnasium's ``reset(seed=seed)``.
 
     ``set_seed`` resets the env once itself, so the Collector's own reset would be a
-    second episode start; re-seeding the Gymnasium RNG afterwards makes both paths
-    start from the same state.
+    second episode start; re-seeding the Gymnasium RNG afterwards (through Gymnasium's
+    ``np_random`` setter on the unwrapped env, which TorchRL's ``GymEnv`` hands on as an
+    attribute of the env it wraps) makes both paths start from the same state.
     """
     env = make_torchrl_env(env_id, reward_shaping)
     env.set_seed(seed)
-    env.base_env._env.unwrapped._np_random, _ = gym_seeding.np_random(seed)
+    env.base_env.unwrapped.np_random, _ = gym_seeding.np_random(seed)
     return env

@@ -192,11 +192,14 @@ class StudyDQNLoss(DelightDQNLoss):
         (self._observation_key,) = self.value_network.in_keys
         # Where the network's weights sit in the loss's parameters (and in its target parameters).
         self._weights_at = tuple(next(name for name, m in self.value_network.named_modules() if m is network).split("."))
+        for params in (self.value_network_params, self.target_value_network_params):
+            if tuple(params.get(self._weights_at).keys()) != StackedMLP.weight_names:
+                raise ValueError(f"expected the weights {StackedMLP.weight_names} in order, got {list(params.keys(True))}")
 
     def _weights(self, params: TensorDictBase) -> list[torch.Tensor]:
-        """The network's weights in ``params`` (the loss's or the target's), as ``forward_with`` takes them."""
-        weights = params.get(self._weights_at)  # one nested lookup, then plain ones: half the cost of four nested
-        return [weights.get(name) for name in StackedMLP.weight_names]
+        """The network's weights in ``params`` (the loss's or the target's), as ``forward_with`` takes them:
+        their values in order (checked when built), a third of the cost of a lookup by name each."""
+        return list(params.get(self._weights_at).values())
 
     def action_values(self, tensordict: TensorDictBase) -> torch.Tensor:
         observation = tensordict.get(self._observation_key)

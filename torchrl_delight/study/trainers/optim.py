@@ -4,13 +4,21 @@ Part of the application, not of the delight-gate library. Each step is one call 
 torch's fused Adam kernel (``optim.fused``; else of ``torch.optim.adam.adam``'s
 single-tensor loop), without ``torch.optim.Optimizer``'s per-step bookkeeping (profiling
 wrapper, hooks, per-parameter state checks) and ``adam``'s own checks, which for these
-small networks cost more than the kernel itself (``python benchmarks/profile_steps.py``).
+small networks cost more than the kernel itself.
+
+The kernel, ``torch._fused_adam_``, is a private name of torch's, kept because it pays:
+the same step through the public ``torch.optim.adam.adam(fused=True)`` costs about five
+times as much here (a 4-tensor step 260 against 50 us; ``torch.optim.Adam(fused=True)``'s
+``step()`` 420 against ``MemberAdam``'s 120 us, on a loaded machine) and a DQN update
+about 10% more (``python benchmarks/dqn_update.py --rows adam``). A torch release that
+changes the kernel's signature fails ``tests/test_optim.py``, which compares every step
+with ``torch.optim.Adam``'s.
 """
 
 from __future__ import annotations
 
 import torch
-from torch.optim import adam as _adam_module
+from torch.optim.adam import adam as torch_adam
 
 
 @torch.no_grad()
@@ -105,7 +113,7 @@ class MemberAdam:
                 weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False,
             )
             return
-        _adam_module.adam(
+        torch_adam(
             params, grads, exp_avgs, exp_avg_sqs, [], [step - 1 for step in steps], foreach=False, fused=None,
             amsgrad=False, beta1=self.betas[0], beta2=self.betas[1], lr=lr, weight_decay=0.0, eps=self.eps, maximize=False,
         )
