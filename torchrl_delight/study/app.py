@@ -101,7 +101,8 @@ def _train_todo(cfgs, run_dirs, actions, todo, summaries) -> None:
 
 # Each method family's training loop, ``train(cfgs, run_dirs, tensorboards) -> summaries``:
 # its module under study/trainers/ and its name there (imported when a run needs it).
-TRAINERS = {"pg": ("pg", "train_pg"), "dqn": ("dqn", "train_dqn"), "ppo": ("ppo", "train_ppo")}
+TRAINERS = {"pg": ("pg", "train_pg"), "dqn": ("dqn", "train_dqn"), "ppo": ("ppo", "train_ppo"),
+            "ppo_pg": ("ppo", "train_ppo_pg")}
 
 
 def _trainer(family: str):

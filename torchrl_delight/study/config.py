@@ -19,7 +19,9 @@ from torchrl_delight.study.envs import REWARD_SHAPINGS, describe, needs_dmc, nee
 from torchrl_delight.arguments import ENTROPY_BONUSES, GATE_KINDS, SURPRISAL_PAIRINGS, TEMPERATURES, is_real_number
 from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
 
-FAMILIES = ("pg", "dqn", "ppo")
+FAMILIES = ("pg", "dqn", "ppo", "ppo_pg")
+# The families trained by PPO's loop (trainers/ppo.py): PPO, and the delight gate in its loop (ppo_dg, ppo_pg).
+PPO_LOOP_FAMILIES = ("ppo", "ppo_pg")
 RESUME_MODES = (False, True, "auto")
 SHAPED_ENV_IDS = ("MountainCar-v0",)
 CONTINUOUS_SURPRISAL_CLIP = 10.0
@@ -107,10 +109,15 @@ def _task(env_id: str) -> dict:
 def budget(cfg) -> tuple[int | None, int | None]:
     """A run's budget: (episodes, env steps), each None where there is none; it stops at
     whichever comes first (an episode in progress is finished). ``episodes`` and
-    ``env_steps`` override the task's own ``env.episodes`` and ``env.env_steps``."""
+    ``env_steps`` override the task's own ``env.episodes`` and ``env.env_steps`` (for PPO's loop,
+    ``env.ppo.episodes`` and ``env.ppo.env_steps`` where the task sets either)."""
     env = cfg["env"]
     episodes = cfg["episodes"] if cfg["episodes"] is not None else env.get("episodes")
     steps = cfg.get("env_steps") if cfg.get("env_steps") is not None else env.get("env_steps")
+    own = env.get("ppo") if (cfg.get("method") or {}).get("family") in PPO_LOOP_FAMILIES else None
+    if own is not None and ("episodes" in own or "env_steps" in own):  # the task's budget for PPO's loop
+        episodes = cfg["episodes"] if cfg["episodes"] is not None else own.get("episodes")
+        steps = cfg.get("env_steps") if cfg.get("env_steps") is not None else own.get("env_steps")
     return (None if episodes is None else int(episodes)), (None if steps is None else int(steps))
 
 
@@ -163,18 +170,18 @@ def validate(cfg: DictConfig) -> None:
 
     method = cfg.method
     _choice("method.family", method.family, FAMILIES)
-    if method.family == "ppo":
+    if method.family in PPO_LOOP_FAMILIES:
         _check_ppo(method)
-    else:
+    if method.family != "ppo":
         _choice("method.gate", method.gate, GATE_KINDS)
         if not (is_real_number(method.threshold) and math.isfinite(method.threshold)):
             raise ConfigError(f"method.threshold={method.threshold!r} is not allowed: must be a finite number")
         _choice("method.temperature", method.temperature, TEMPERATURES)
         _positive("method.temperature_floor", method.temperature_floor)
+    if method.family in ("pg", "ppo_pg") and method.surprisal_clip not in (None, "auto"):
+        _positive("method.surprisal_clip", method.surprisal_clip)
     if method.family == "pg":
         _choice("method.normalize_advantage", method.normalize_advantage, (True, False))
-        if method.surprisal_clip not in (None, "auto"):
-            _positive("method.surprisal_clip", method.surprisal_clip)
         _choice("method.loss_critic_type", method.loss_critic_type, ("l1", "l2", "smooth_l1"))
         _choice("method.advantage", method.advantage, ADVANTAGE_ESTIMATORS)
         _unit_interval("method.gae_lambda", method.gae_lambda)
@@ -204,11 +211,6 @@ def validate(cfg: DictConfig) -> None:
         )
     if task["action_size"] is not None:
         _check_continuous(cfg, task)
-    elif method.family == "ppo":
-        raise ConfigError(
-            f"method={method.name} is not allowed on env.id={env.id!r}: PPO is configured for the continuous tasks "
-            "only (pendulum, lunarlander_continuous, the MuJoCo and DM Control ones); use dpg or reinforce"
-        )
 
 
 def _check_ppo(method: DictConfig) -> None:
@@ -238,6 +240,13 @@ def _check_continuous(cfg: DictConfig, task: dict) -> None:
             f"{method.family} needs discrete ones; use a policy-gradient method (dpg, reinforce, ppo)"
         )
     if method.family == "ppo":
+        return
+    if method.family == "ppo_pg":
+        if method.entropy_coef > 0:
+            raise ConfigError(
+                f"method.entropy_coef={method.entropy_coef!r} is not allowed with method={method.name} on env.id={env_id!r}: "
+                "the tanh-Gaussian policy has no closed-form entropy; use 0"
+            )
         return
     if method.entropy_bonus != "none":
         raise ConfigError(

@@ -1,5 +1,18 @@
-"""PPO (TorchRL's ClipPPOLoss with GAE), the continuous-control reference arm, for a
-population of runs trained side by side; a solo run is a population of one."""
+"""PPO (TorchRL's ClipPPOLoss with GAE), the reference arm, for a population of runs trained
+side by side (a solo run is a population of one); and the delight gate in PPO's loop
+(``family: ppo_pg``: ``method=ppo_dg`` and its vanilla twin ``method=ppo_pg``).
+
+The two ``ppo_pg`` arms are trained by PPO's loop exactly as ``method=ppo`` is (its
+rollouts, GAE recomputed each epoch, shuffled minibatches, advantages standardised per
+member and minibatch, Adam with the same annealing, gradient clipping, ClipPPOLoss's own
+critic term and entropy term) and differ from PPO in the actor term only:
+:class:`PPOLoopReinforceLoss`, the delight loss's gated policy gradient on the
+minibatch's GAE advantages, with no importance ratio and no clipping.
+
+Every arm of this loop logs its update's staleness: the mean and the maximum, over the
+update's samples, of ``|log pi_now(a|s) - log pi_behaviour(a|s)|``, ``pi_now`` the policy
+at the sample's minibatch step and ``pi_behaviour`` the one that collected the rollout.
+"""
 
 from __future__ import annotations
 
@@ -8,18 +21,31 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig
+from tensordict import TensorDictBase
 
 from torchrl_delight.study.collectors import TanhNormalActions
 from torchrl_delight.study.collectors.rollouts import RolloutCollector
-from torchrl_delight.study.config import budget
+from torchrl_delight.study.config import budget, surprisal_clip
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy
 from torchrl_delight.study.trainers.harness import Harness
-from torchrl_delight.study.trainers.losses import make_ppo_loss
+from torchrl_delight.study.trainers.losses import (
+    StudyReinforceLoss, make_ppo_loss, per_member, per_member_number,
+)
 from torchrl_delight.study.trainers.optim import clear_grads, clip_member_grad_norms
 
-# The loss's outputs PPO minimises (summed) and logs: the clipped surrogate's and the critic's.
+# The loss's outputs PPO minimises (summed) and logs: the clipped surrogate's and the critic's
+# (and the entropy bonus's, ``loss_entropy``, where ``method.entropy_coef`` > 0: ppo_terms).
 PPO_TERMS = ("loss_objective", "loss_critic")
+# The delight arms' (family ppo_pg): the gated policy gradient's and the critic's (PPO's own term).
+PPO_PG_TERMS = ("loss_actor", "loss_critic")
+# Their diagnostics, as the DPG arms log them.
+PPO_PG_LOGGED = (
+    "gate_mean", "gate_kept_fraction", "gate_std", "gate_surprisal_corr", "delight_mean", "surprisal_mean",
+    "entropy", "surprisal_negative_fraction", "surprisal_clipped_fraction",
+)
+# Every PPO-loop arm's: how far each sample's policy had moved from the rollout's, over the update.
+STALENESS = ("staleness_mean", "staleness_max")
 # A member's minibatch order comes from its own stream: seed + this.
 MINIBATCH_SEED_OFFSET = 104_729
 
@@ -45,7 +71,102 @@ def make_collector(cfgs: list[DictConfig], actor, task: dict) -> RolloutCollecto
     first = cfgs[0]
     actions = TanhNormalActions(task["action_low"], task["action_high"]) if task["n_actions"] is None else None
     seeds = [cfg.seed for cfg in cfgs]
-    return RolloutCollector(first.env.id, acting_policy(actor), seeds, int(first.method.rollout_steps), actions)
+    return RolloutCollector(
+        first.env.id, acting_policy(actor), seeds, int(first.method.rollout_steps), actions, first.env.reward_shaping
+    )
+
+
+def ppo_terms(method: DictConfig) -> tuple[str, ...]:
+    """The outputs of ClipPPOLoss that PPO minimises: the entropy bonus's too where it has one."""
+    return (*PPO_TERMS, "loss_entropy") if float(method.entropy_coef) > 0 else PPO_TERMS
+
+
+class PPOLoopReinforceLoss(StudyReinforceLoss):
+    """The delight loss's policy gradient in PPO's loop: PPO with its actor term replaced.
+
+    On a minibatch holding the loop's GAE advantage, behaviour log-probabilities and
+    value target, it returns, per sample (``[K, M]``, members first):
+
+    - ``loss_actor``: :class:`~torchrl_delight.DelightReinforceLoss`'s term
+      ``-w A log pi(a|s)``, ``w = gate(A l / eta)`` detached, ``l = -log pi(a|s)`` from the
+      current policy (clipped to ``surprisal_clip``); ``A`` is the minibatch's advantage
+      standardised per member exactly as ClipPPOLoss's ``normalize_advantage`` does
+      (where ``ppo.normalize_advantage``). No importance ratio, no clipping; with
+      ``gate="none"``, ``w = 1``: the plain policy gradient.
+    - ``loss_critic``: ``ppo.loss_critic`` itself, TorchRL's: ``critic_coeff`` times the
+      distance from ``V(s)`` to the value target, as PPO minimises it.
+    - ``loss_entropy`` where ``ppo.entropy_bonus``: ``-entropy_coeff H(pi(.|s))`` as
+      ClipPPOLoss's (a closed-form entropy: discrete policies).
+
+    and the delight loss's diagnostics, one per member. ``ppo`` (from
+    :func:`~torchrl_delight.study.trainers.losses.make_ppo_loss`, on the same networks)
+    also gives the loop its value estimator (GAE) and the keys it reads.
+    """
+
+    def __init__(self, actor_network, critic_network, ppo, **kwargs) -> None:
+        super().__init__(actor_network, critic_network, **kwargs)
+        object.__setattr__(self, "_ppo", ppo)  # not a submodule: the same networks, used for its critic term
+        self.value_estimator = ppo.value_estimator
+        self.set_keys(sample_log_prob=ppo.tensor_keys.sample_log_prob)
+        self.last_log_prob = None
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        ppo = self._ppo
+        tensordict = tensordict.clone(False)
+        key = self.tensor_keys.advantage
+        advantage = tensordict.get(key)
+        if ppo.normalize_advantage and advantage.numel() > 1:
+            tensordict.set(key, standardize_as_ppo(advantage, ppo.normalize_advantage_exclude_dims))
+        out = super().forward(tensordict)
+        out.rename_key_("loss_value", "loss_critic")
+        if ppo.entropy_bonus:
+            entropy = vars(self).pop("_entropy")
+            if entropy is None:
+                raise ValueError("the PPO loop's delight arms take an entropy bonus only from a closed-form entropy")
+            out.set("loss_entropy", -ppo.entropy_coeff * entropy)
+        return out
+
+    def log_prob_and_entropy(self, tensordict: TensorDictBase, with_entropy: bool = True):
+        log_prob, entropy = super().log_prob_and_entropy(tensordict, with_entropy or self._ppo.entropy_bonus)
+        self.last_log_prob = log_prob.detach()  # for the loop's staleness
+        if self._ppo.entropy_bonus:
+            vars(self)["_entropy"] = entropy
+        return log_prob, entropy
+
+    def loss_critic(self, tensordict: TensorDictBase):
+        return self._ppo.loss_critic(tensordict)[0], None
+
+
+def standardize_as_ppo(advantage: torch.Tensor, exclude_dims) -> torch.Tensor:
+    """``advantage`` standardised as ClipPPOLoss's ``normalize_advantage`` does (no mask): over every
+    dimension but ``exclude_dims``, by the unbiased standard deviation floored at float32's resolution."""
+    exclude = {dim % advantage.ndim for dim in exclude_dims}
+    dims = tuple(dim for dim in range(advantage.ndim) if dim not in exclude)
+    mean = torch.mean(advantage, keepdim=True, dim=dims)
+    std = torch.std(advantage, keepdim=True, dim=dims)
+    return (advantage - mean) / std.clamp_min(torch.finfo(torch.float).resolution)
+
+
+def make_ppo_pg_loss(cfgs: list[DictConfig], actor, critic) -> PPOLoopReinforceLoss:
+    """The delight arms' loss for a population's members (each its own eta, threshold and gate kind)."""
+    method = cfgs[0].method
+    task = describe(cfgs[0].env.id)
+    ppo = make_ppo_loss(cfgs, actor, critic)
+    return PPOLoopReinforceLoss(
+        actor,
+        critic,
+        ppo,
+        eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
+        gate=per_member([cfg.method.gate for cfg in cfgs]),
+        threshold=per_member_number([float(cfg.method.threshold) for cfg in cfgs]),
+        surprisal_clip=surprisal_clip(method, task),
+        temperature=method.temperature,
+        temperature_floor=float(method.temperature_floor),
+        normalize_advantage=False,  # standardised as PPO does, before the gate (forward)
+        group_dims=1,
+        reduction="none",  # per-sample losses: each member's is its minibatch mean, as PPO's
+        functional=False,
+    )
 
 
 def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, active: list[bool],
@@ -53,17 +174,20 @@ def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, ac
     """``method.epochs`` passes over each member's rollout in minibatches; each member's mean losses.
 
     Minimises the sum of the loss's output ``terms`` (each member's minibatch mean of
-    each); those and the ``logged`` outputs are each member's means over the update.
+    each); those and the ``logged`` outputs are each member's means over the update, and
+    :data:`STALENESS` its samples' mean and largest ``|log pi_now - log pi_behaviour|``.
     """
     params = [p for group in optimizer.param_groups for p in group["params"]]
     members, steps = batch.shape[0], batch.shape[1]
     size = int(method.minibatch_size)
     keys = [*terms, *logged]
     sums = torch.zeros(len(keys), members)
+    stale_sum, stale_max = torch.zeros(members, dtype=torch.float64), torch.zeros(members)
     count = 0
+    log_prob_key, action_key = loss.tensor_keys.sample_log_prob, loss.tensor_keys.action
     with torch.no_grad():  # the behaviour policy's log-probabilities, which the ratio divides by
-        behaviour = loss.actor_network.get_dist(batch.clone(False)).log_prob(batch.get(loss.tensor_keys.action))
-        batch.set(loss.tensor_keys.sample_log_prob, behaviour)
+        behaviour = loss.actor_network.get_dist(batch.clone(False)).log_prob(batch.get(action_key))
+        batch.set(log_prob_key, behaviour)
     for _ in range(int(method.epochs)):
         with torch.no_grad():
             loss.value_estimator(batch)  # GAE on the whole rollout, each epoch (as TorchRL's example)
@@ -72,14 +196,33 @@ def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, ac
             minibatch = _gather(batch, order_k[:, start : start + size])
             out = loss(minibatch)
             means = [out[key].reshape(members, -1).mean(1) for key in keys]  # [K] each
+            stale = (current_log_prob(loss, minibatch) - minibatch.get(log_prob_key)).abs().reshape(members, -1)
             clear_grads(optimizer)
             total(means[: len(terms)]).backward()
             clip_member_grad_norms(params, float(method.max_grad_norm))
             optimizer.step(active)
             sums += torch.stack([mean.detach() for mean in means])
+            stale_sum += stale.sum(1, dtype=torch.float64)
+            stale_max = torch.maximum(stale_max, stale.amax(1))
             count += 1
     columns = (sums / max(count, 1)).tolist()
-    return [{key: column[k] for key, column in zip(keys, columns)} for k in range(members)]
+    stale_mean = (stale_sum / max(count * size, 1)).tolist()
+    stale_max = stale_max.tolist()
+    return [
+        {**{key: column[k] for key, column in zip(keys, columns)}, "staleness_mean": stale_mean[k], "staleness_max": stale_max[k]}
+        for k in range(members)
+    ]
+
+
+def current_log_prob(loss, minibatch) -> torch.Tensor:
+    """``log pi_now(a|s)`` on ``minibatch`` (detached), the policy's at this gradient step: the one the
+    delight arms' loss just computed, or (ClipPPOLoss keeps its own) one more actor call."""
+    log_prob = getattr(loss, "last_log_prob", None)
+    if log_prob is not None:
+        loss.last_log_prob = None
+        return log_prob
+    with torch.no_grad():
+        return loss.actor_network.get_dist(minibatch.clone(False)).log_prob(minibatch.get(loss.tensor_keys.action))
 
 
 def total(terms: list[torch.Tensor]) -> torch.Tensor:
@@ -97,9 +240,11 @@ def _gather(batch, index: torch.Tensor):
 
 
 def train_ppo(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None,
-              make_loss=make_ppo_loss, terms=PPO_TERMS, logged=()) -> list[dict]:
+              make_loss=make_ppo_loss, terms=None, logged=()) -> list[dict]:
     """PPO's loop; an arm that differs from PPO in its loss alone passes its own ``make_loss(cfgs, actor, critic)``,
-    the output keys it minimises (``terms``: its actor term's and the critic's) and any others it logs."""
+    the output keys it minimises (``terms``: its actor term's and the critic's; PPO's by default,
+    :func:`ppo_terms`) and any others it logs."""
+    terms = ppo_terms(cfgs[0].method) if terms is None else terms
     harness = Harness(cfgs, run_dirs, tensorboards)  # threads and seeds first
     first, method, seeds = cfgs[0], cfgs[0].method, harness.seeds
     task = describe(first.env.id)
@@ -110,7 +255,7 @@ def train_ppo(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None,
     collector = make_collector(cfgs, actor, task)
     order = MinibatchOrder(seeds)
     params = [*actor.parameters(), *critic.parameters()]
-    books = harness.open([*terms, *logged], params, optimizer, collector=collector, order=order)
+    books = harness.open([*terms, *logged, *STALENESS], params, optimizer, collector=collector, order=order)
     step_budget = budget(first)[1]
 
     def active(k: int) -> bool:
@@ -126,4 +271,10 @@ def train_ppo(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None,
     return harness.finish(collector)
 
 
-__all__ = ["train_ppo"]
+def train_ppo_pg(cfgs: list[DictConfig], run_dirs: list[Path], tensorboards=None) -> list[dict]:
+    """The delight gate in PPO's loop (``family: ppo_pg``): ``method=ppo_dg``, and ``method=ppo_pg`` without the gate."""
+    terms = (*PPO_PG_TERMS, "loss_entropy") if float(cfgs[0].method.entropy_coef) > 0 else PPO_PG_TERMS
+    return train_ppo(cfgs, run_dirs, tensorboards, make_loss=make_ppo_pg_loss, terms=terms, logged=PPO_PG_LOGGED)
+
+
+__all__ = ["PPOLoopReinforceLoss", "make_ppo_pg_loss", "standardize_as_ppo", "train_ppo", "train_ppo_pg"]
