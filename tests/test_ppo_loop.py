@@ -1,0 +1,184 @@
+"""The delight gate in PPO's loop (method=ppo_dg, its vanilla twin ppo_pg), PPO's staleness
+columns, PPO on the discrete tasks, and rollouts resumed mid-episode."""
+
+import shutil
+
+import pytest
+import torch
+from training import compose_config, metrics, summary, train_in_process, without_wall_time
+
+from torchrl_delight.study.app import run_population
+from torchrl_delight.study.envs import describe
+from torchrl_delight.study.modules import make_critic, make_policy
+from torchrl_delight.study.trainers.losses import make_ppo_loss
+from torchrl_delight.study.trainers.optim import MemberAdam
+from torchrl_delight.study.trainers.ppo import (
+    MinibatchOrder, _gather, make_collector, make_ppo_pg_loss, standardize_as_ppo, update,
+)
+
+SEEDS = [0, 1]
+
+
+def _cfgs(env, method, *overrides):
+    return [compose_config([f"env={env}", f"method={method}", f"seed={seed}", *overrides]) for seed in SEEDS]
+
+
+def _losses_and_minibatch(env):
+    """PPO's loss and the two delight arms' on one pair of networks, and one minibatch of a
+    two-member rollout (behaviour log-probabilities and GAE written as the loop writes them)."""
+    small = ("method.rollout_steps=64", "method.minibatch_size=32")
+    cfgs = {method: _cfgs(env, method, *small) for method in ("ppo", "ppo_dg", "ppo_pg")}
+    first = cfgs["ppo"][0]
+    task = describe(first.env.id)
+    actor = make_policy(task, first.env.hidden, SEEDS)
+    critic = make_critic(task["observation_size"], first.env.hidden, SEEDS)
+    ppo = make_ppo_loss(cfgs["ppo"], actor, critic)
+    dg = make_ppo_pg_loss(cfgs["ppo_dg"], actor, critic)
+    pg = make_ppo_pg_loss(cfgs["ppo_pg"], actor, critic)
+    collector = make_collector(cfgs["ppo"], actor, task)
+    batch, _ = collector.collect()
+    collector.close()
+    with torch.no_grad():
+        behaviour = actor.get_dist(batch.clone(False)).log_prob(batch.get("action"))
+        batch.set(ppo.tensor_keys.sample_log_prob, behaviour)
+        ppo.value_estimator(batch)
+    minibatch = _gather(batch, torch.stack([torch.randperm(64)[:32] for _ in SEEDS]))
+    return (ppo, dg, pg), (actor, critic), minibatch
+
+
+def _grads(value, params):
+    return torch.autograd.grad(value.reshape(len(SEEDS), -1).mean(1).sum(), params, allow_unused=True, retain_graph=True)
+
+
+@pytest.mark.parametrize("env", ["cartpole", "pendulum"])
+def test_the_arms_differ_from_ppo_in_the_actor_term_and_from_each_other_in_the_gate(env):
+    (ppo, dg, pg), (actor, critic), minibatch = _losses_and_minibatch(env)
+    out = {name: loss(minibatch) for name, loss in (("ppo", ppo), ("dg", dg), ("pg", pg))}
+    critic_params = list(critic.parameters())
+
+    # The critic term is ClipPPOLoss's: the same values and the same gradients.
+    for arm in ("dg", "pg"):
+        assert torch.equal(out[arm]["loss_critic"], out["ppo"]["loss_critic"])
+        for mine, theirs in zip(_grads(out[arm]["loss_critic"], critic_params), _grads(out["ppo"]["loss_critic"], critic_params)):
+            assert torch.equal(mine, theirs)
+    if env == "cartpole":  # the entropy bonus (coef 0.01 on the discrete tasks) is ClipPPOLoss's too
+        for arm in ("dg", "pg"):
+            assert torch.allclose(out[arm]["loss_entropy"], out["ppo"]["loss_entropy"], atol=1e-7)
+
+    # The advantage is standardised per member exactly as PPO's normalize_advantage does.
+    advantage = minibatch.get("advantage")
+    standardized = standardize_as_ppo(advantage, (0,))
+    assert torch.equal(standardized, ppo._standardize_advantage(advantage, minibatch))
+    assert torch.allclose(standardized.mean(1), torch.zeros(2, 1), atol=1e-6)
+
+    # The gate is the only difference between the two arms: the same log-probabilities, and
+    # the gated term is w times the vanilla one, w = sigmoid(A l / eta), l = -log pi (clipped where continuous).
+    dg(minibatch), pg(minibatch)
+    log_prob = dg.last_log_prob
+    assert torch.equal(log_prob, pg.last_log_prob)
+    A = standardized.squeeze(-1)
+    clip = 10.0 if env == "pendulum" else None
+    ell = -log_prob if clip is None else (-log_prob).clamp(-clip, clip)
+    weight = torch.sigmoid(A * ell / 1.0)  # eta = 1
+    assert torch.allclose(out["pg"]["loss_actor"], -A * log_prob, atol=1e-6)
+    assert torch.allclose(out["dg"]["loss_actor"], weight * out["pg"]["loss_actor"], atol=1e-6)
+    assert not torch.allclose(out["dg"]["loss_actor"], out["pg"]["loss_actor"])
+    assert torch.allclose(out["dg"]["gate_mean"], weight.mean(1), atol=1e-6)
+    assert torch.equal(out["pg"]["gate_mean"], torch.ones(2))
+
+    # At the behaviour policy (ratio 1, nothing clipped) the vanilla arm's actor gradient is PPO's.
+    actor_params = [p for p in actor.parameters() if p.requires_grad]
+    for mine, theirs in zip(_grads(out["pg"]["loss_actor"], actor_params), _grads(out["ppo"]["loss_objective"], actor_params)):
+        if theirs is not None:
+            assert torch.allclose(mine, theirs, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["ppo", "ppo_dg", "ppo_pg"])
+def test_staleness_is_zero_on_the_first_minibatch_and_grows_with_epochs(method):
+    def staleness(epochs, minibatch):
+        cfgs = _cfgs("cartpole", method, "method.rollout_steps=128", f"method.minibatch_size={minibatch}", f"method.epochs={epochs}")
+        first = cfgs[0]
+        task = describe(first.env.id)
+        actor = make_policy(task, first.env.hidden, SEEDS)
+        critic = make_critic(task["observation_size"], first.env.hidden, SEEDS)
+        loss = (make_ppo_loss if method == "ppo" else make_ppo_pg_loss)(cfgs, actor, critic)
+        optimizer = MemberAdam([(actor.parameters(), first.method.lr), (critic.parameters(), first.method.lr)], 2)
+        collector = make_collector(cfgs, actor, task)
+        batch, _ = collector.collect()
+        collector.close()
+        terms = ("loss_objective", "loss_critic") if method == "ppo" else ("loss_actor", "loss_critic")
+        return update(loss, optimizer, batch, MinibatchOrder(SEEDS), first.method, [True, True], terms)
+
+    for member in staleness(epochs=1, minibatch=128):  # one minibatch: pi_now is pi_behaviour
+        assert member["staleness_max"] < 1e-5 and member["staleness_mean"] <= member["staleness_max"]
+    for member in staleness(epochs=4, minibatch=32):  # later minibatches train on an older policy's data
+        assert member["staleness_max"] > 1e-3 and 0 < member["staleness_mean"] < member["staleness_max"]
+
+
+def test_discrete_ppo_runs_with_its_entropy_term_and_staleness_columns(tmp_path):
+    train_in_process(tmp_path, "env=cartpole", "method=ppo", "env_steps=1024")
+    rows = metrics(tmp_path)
+    assert rows and {"loss_objective", "loss_critic", "loss_entropy", "staleness_mean", "staleness_max"} <= set(rows[0])
+    assert float(rows[-1]["loss_entropy"]) < 0  # -0.01 H(pi): minimised with the others
+    assert summary(tmp_path)["config"]["method"]["rollout_steps"] == 512  # the task's PPO settings
+
+
+@pytest.mark.parametrize("env, args", [
+    # Pendulum's 200-step episodes cut by 300-step rollouts: the checkpoint falls 100 steps into an episode.
+    ("pendulum", ["method=ppo", "method.rollout_steps=300", "method.minibatch_size=100", "method.epochs=2"]),
+    # CartPole's compiled slots, the gated arm: its episode in progress is replayed from its start.
+    ("cartpole", ["method=ppo_dg", "method.rollout_steps=130", "method.minibatch_size=65", "method.epochs=2"]),
+])
+def test_a_run_cut_mid_episode_resumes_exactly(tmp_path, env, args):
+    args = [f"env={env}", *args, "method.anneal_lr=false", "checkpoint_every=1"]  # no annealing: the cut budget changes nothing
+    steps = int(args[2].split("=")[1])
+    train_in_process(tmp_path / "full", *args, f"env_steps={3 * steps}")
+    train_in_process(tmp_path / "cut", *args, f"env_steps={steps}")
+    assert int(metrics(tmp_path / "cut")[-1]["env_steps"]) < steps  # an episode was in progress at the checkpoint
+    (tmp_path / "cut" / "summary.json").unlink()
+    train_in_process(tmp_path / "cut", *args, f"env_steps={3 * steps}", "resume=true")
+    assert without_wall_time(metrics(tmp_path / "cut")) == without_wall_time(metrics(tmp_path / "full"))
+
+
+POPULATION_ARGS = ["env=cartpole", "method.rollout_steps=128", "method.minibatch_size=64", "method.epochs=2",
+                   "method.anneal_lr=false", "checkpoint_every=1"]
+
+
+def _population(root, budget, resume=False):
+    cfgs = [compose_config([*POPULATION_ARGS, f"method={method}", "seed=3", budget, f"resume={str(resume).lower()}"])
+            for method in ("ppo_dg", "ppo_pg")]
+    return run_population(cfgs, [root / "ppo_dg", root / "ppo_pg"])
+
+
+def test_a_population_of_the_gated_and_vanilla_arms_trains_and_resumes_exactly(tmp_path):
+    from torchrl_delight.study.population import group_key
+
+    dg, pg = (compose_config([*POPULATION_ARGS, f"method={m}"]) for m in ("ppo_dg", "ppo_pg"))
+    assert group_key(dg) == group_key(pg)  # they differ in the gate alone: one population
+    _population(tmp_path / "together", "env_steps=768")
+    for method in ("ppo_dg", "ppo_pg"):  # each member against its solo run
+        train_in_process(tmp_path / "solo" / method, *POPULATION_ARGS, f"method={method}", "seed=3", "env_steps=768")
+        together = without_wall_time(metrics(tmp_path / "together" / method))
+        alone = without_wall_time(metrics(tmp_path / "solo" / method))
+        assert [row["episode"] for row in together] and together[0]["return"] == alone[0]["return"]
+    gated, vanilla = (metrics(tmp_path / "together" / m) for m in ("ppo_dg", "ppo_pg"))
+    assert float(gated[-1]["gate_mean"]) < 1 and float(vanilla[-1]["gate_mean"]) == 1.0
+    # Cut after two rollouts and resumed: the uninterrupted population's metrics.
+    _population(tmp_path / "cut", "env_steps=256")
+    for method in ("ppo_dg", "ppo_pg"):
+        (tmp_path / "cut" / method / "summary.json").unlink()
+    _population(tmp_path / "cut", "env_steps=768", resume=True)
+    for method in ("ppo_dg", "ppo_pg"):
+        assert without_wall_time(metrics(tmp_path / "cut" / method)) == without_wall_time(metrics(tmp_path / "together" / method))
+
+
+@pytest.mark.slow
+def test_the_gated_arm_learns_cartpole_in_ppos_loop(tmp_path):
+    result = train_in_process(tmp_path, "env=cartpole", "method=ppo_dg", "env_steps=30720")
+    assert result["final_mean50_return"] > 100  # random: about 22
+
+
+@pytest.mark.slow
+def test_the_gated_arm_learns_pendulum_in_ppos_loop(tmp_path):
+    result = train_in_process(tmp_path, "env=pendulum", "method=ppo_dg", "env_steps=61440")
+    assert result["final_mean50_return"] > -1000  # random: about -1,230
