@@ -20,7 +20,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from torchrl_delight.study.app import ConfigError, fail, run_job
-from torchrl_delight.study.cli import check_command_line
+from torchrl_delight.study.cli import check
 
 CONFIG_DIR = Path(__file__).resolve().parent / "conf"
 
@@ -38,7 +38,14 @@ def main(cfg: DictConfig) -> float | None:
 
 if __name__ == "__main__":
     try:
-        check_command_line(sys.argv[1:], CONFIG_DIR)
+        checked = check(sys.argv[1:], CONFIG_DIR)
     except ConfigError as error:
         fail(str(error))
+    if checked.action == "skip":  # before Hydra writes .hydra/ into a finished run's directory
+        print(f"already finished: {checked.run_dir}", flush=True)
+        raise SystemExit(0)
+    if any(arg in ("-m", "--multirun") for arg in sys.argv[1:]):
+        from torchrl_delight.study.population import stop_workers_on_signals
+
+        stop_workers_on_signals()
     main()

@@ -49,11 +49,17 @@ def run_population(cfgs: list[DictConfig], run_dirs: list[Path]) -> list[dict]:
     refused one is reported after the others have trained. Returns the summaries
     of the runs that were not refused, in order.
     """
-    actions, refused = {}, []
+    actions, refused, seen = {}, [], {}
     for i, (cfg, run_dir) in enumerate(zip(cfgs, run_dirs)):
+        key = str(Path(run_dir).resolve())
+        if key in seen:  # the command-line check refuses such sweeps; never two runs in one directory
+            refused.append(f"{run_dir} is the run directory of two runs of this group (runs {seen[key]} and {i}); neither trained there twice")
+            actions.pop(seen[key], None)
+            continue
+        seen[key] = i
         try:
             validate(cfg)
-            actions[i] = check_run_dir(run_dir, cfg.resume)
+            actions[i] = check_run_dir(run_dir, cfg.resume, cfg)
         except ConfigError as error:
             refused.append(str(error))
     summaries = {}

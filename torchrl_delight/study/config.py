@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import pickle
 from functools import lru_cache
 from numbers import Integral
 from pathlib import Path
@@ -17,7 +18,10 @@ from omegaconf import DictConfig
 
 from torchrl_delight.study.envs import REWARD_SHAPINGS, describe, needs_dmc, needs_mujoco
 from torchrl_delight.arguments import ENTROPY_BONUSES, GATE_KINDS, SURPRISAL_PAIRINGS, TEMPERATURES, is_real_number
-from torchrl_delight.study.runlog import CHECKPOINT_FILE, METRICS_FILE, checkpoint_problem, read_summary, unreadable_checkpoint
+from torchrl_delight.study.runlog import (
+    CHECKPOINT_FILE, METRICS_FILE, SUMMARY_FILE, checkpoint_meta, checkpoint_problem, count_metrics_rows, read_summary,
+    unreadable_checkpoint,
+)
 
 FAMILIES = ("pg", "dqn", "ppo", "ppo_pg")
 # The families trained by PPO's loop (trainers/ppo.py): PPO, and the delight gate in its loop (ppo_dg, ppo_pg).
@@ -92,8 +96,13 @@ def _unit_interval(key: str, value) -> None:
         raise ConfigError(f"{key}={value!r} is not allowed: must be a number in [0, 1]")
 
 
+def _same(value, allowed) -> bool:
+    """``value == allowed`` without Python's ``1 == True`` and ``0 == False`` (``resume=1`` is no choice)."""
+    return type(value) is type(allowed) and value == allowed if isinstance(value, bool) or isinstance(allowed, bool) else value == allowed
+
+
 def _choice(key: str, value, allowed) -> None:
-    if value not in allowed:
+    if not any(_same(value, a) for a in allowed):
         names = ", ".join(str(a).lower() if isinstance(a, bool) else str(a) for a in allowed)
         raise ConfigError(f"{key}={value!r} is not allowed: choose one of {names}")
 
@@ -121,8 +130,35 @@ def budget(cfg) -> tuple[int | None, int | None]:
     return (None if episodes is None else int(episodes)), (None if steps is None else int(steps))
 
 
+class Plain(dict):
+    """A plain (resolved) config read as a DictConfig is: ``cfg.key``, ``cfg["key"]``, ``cfg.get``.
+
+    The command-line check validates a large sweep's jobs on these: copying a plain dict
+    costs a small fraction of copying a DictConfig.
+    """
+
+    def __init__(self, values=()):
+        super().__init__((k, Plain(v) if isinstance(v, dict) and not isinstance(v, Plain) else v) for k, v in dict(values).items())
+
+    def __getattr__(self, key):
+        try:
+            return self[key]
+        except KeyError:
+            raise AttributeError(key) from None
+
+
 def validate(cfg: DictConfig) -> None:
     """Raise :class:`ConfigError` for the first value of ``cfg`` that training would reject."""
+    try:
+        _validate(cfg)
+    except ConfigError:
+        raise
+    except (AttributeError, KeyError, TypeError) as error:  # a node replaced or deleted (population=4, ~eta)
+        raise ConfigError(f"the config lacks an option train.py needs ({type(error).__name__}: {error}); "
+                          "set options, not whole groups, on the command line (e.g. population.size=4)") from None
+
+
+def _validate(cfg: DictConfig) -> None:
     _positive("eta", cfg.eta)
     for key in ("episodes", "env_steps"):
         if cfg[key] is not None:
@@ -265,25 +301,156 @@ def surprisal_clip(method: DictConfig, task: dict) -> float | None:
     return None if method.surprisal_clip is None else float(method.surprisal_clip)
 
 
-def check_run_dir(run_dir: Path, resume) -> str:
+# Options that do not change what a run computes: a resumed run may differ from its checkpoint's
+# config in these (conf/config.yaml's hydra.job.config.override_dirname.exclude_keys, but Hydra's own).
+UNCOMPUTED_KEYS = ("resume", "progress", "threads", "logger", "checkpoint_every", "population.size",
+                   "population.group", "population.manifest")
+# A run's budget: a resumed run's may grow (train on), not shrink.
+BUDGET_KEYS = ("episodes", "env_steps", "env.episodes", "env.env_steps")
+
+
+def _show(value) -> str:
+    """A config value as one writes it on the command line."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if value is None:
+        return "null"
+    if isinstance(value, (dict, list)):
+        import json
+
+        return json.dumps(value, separators=(",", ":"))
+    return str(value)
+
+
+def _flat(node, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in node.items():
+        if isinstance(value, dict) and value:
+            flat.update(_flat(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def _plain(cfg) -> dict:
+    if isinstance(cfg, DictConfig):
+        from omegaconf import OmegaConf
+
+        return OmegaConf.to_container(cfg, resolve=True)
+    return dict(cfg)
+
+
+def config_difference(recorded: dict, current: dict, ignored=UNCOMPUTED_KEYS) -> tuple[str, object, object] | None:
+    """The first key (in ``current``'s order, then ``recorded``'s) whose values differ, with both
+    values (``MISSING`` where a side lacks the key); None if the two configs compute the same run.
+
+    ``ignored`` keys and their sub-keys do not count, nor do the budget keys (see :func:`budget_shrinks`).
+    """
+    skip = (*ignored, *BUDGET_KEYS)
+    a, b = _flat(recorded), _flat(current)
+    for key in [*b, *(k for k in a if k not in b)]:
+        if any(key == s or key.startswith(f"{s}.") for s in skip):
+            continue
+        old, new = a.get(key, MISSING), b.get(key, MISSING)
+        if not _equal(old, new):
+            return key, old, new
+    return None
+
+
+MISSING = "<missing>"
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if is_real_number(a) and is_real_number(b):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    return a == b
+
+
+def budget_shrinks(recorded: dict, current: dict) -> str | None:
+    """The budget key whose value ``current`` lowers below ``recorded``'s (a null budget is unbounded)."""
+    for index, key in enumerate(("episodes", "env_steps")):
+        old, new = budget(Plain(recorded))[index], budget(Plain(current))[index]
+        if new is not None and (old is None or new < old):
+            return key
+    return None
+
+
+def _reached(summary: dict, current: dict) -> bool:
+    """A finished run's summary reaches the budget of ``current``."""
+    episodes, steps = budget(Plain(current))
+    return (episodes is not None and summary["episodes"] >= episodes) or (steps is not None and summary["env_steps"] >= steps)
+
+
+def check_run_dir(run_dir: Path, resume, cfg=None) -> str:
     """What to do in ``run_dir``: ``"new"``, ``"resume"`` or ``"skip"`` (finished); raises if not allowed.
 
-    A checkpoint to resume from must be a whole archive: a truncated or damaged one
-    is refused here, before anything (``metrics.csv`` included) is touched.
+    With ``cfg`` (the run's config, without its hydra node) a run to resume or skip must have
+    been trained with the same config (:func:`config_difference`; its budget may grow), and
+    its ``metrics.csv`` must hold every episode its checkpoint has seen. A checkpoint to
+    resume from must be a whole archive: a truncated or damaged one is refused here, before
+    anything (``metrics.csv`` included) is touched. Reads files only; no torch.
     """
-    action = _run_dir_action(Path(run_dir), resume)
-    checkpoint = Path(run_dir) / CHECKPOINT_FILE
+    run_dir = Path(run_dir)
+    current = None if cfg is None else _plain(cfg)
+    summary = read_summary(run_dir)
+    checkpoint = run_dir / CHECKPOINT_FILE
+    if summary is not None and resume is not False and current is not None:
+        _check_same_run(run_dir, summary.get("config") or {}, current, "was trained with")
+        if _reached(summary, current):
+            return "skip"
+    action = _run_dir_action(run_dir, resume, finished=summary is not None and current is None)
     if action == "resume":
         problem = checkpoint_problem(checkpoint)
         if problem is not None:
             raise ConfigError(unreadable_checkpoint(checkpoint, problem))
+        if current is not None:
+            _check_checkpoint(run_dir, checkpoint, current)
     return action
 
 
-def _run_dir_action(run_dir: Path, resume) -> str:
-    finished = read_summary(run_dir) is not None
+def _check_same_run(run_dir: Path, recorded: dict, current: dict, what: str) -> None:
+    difference = config_difference(recorded, current)
+    if difference is not None:
+        key, old, new = difference
+        raise ConfigError(
+            f"{key}={_show(new)} is not allowed with resume: {run_dir} {what} {key}={_show(old)}; "
+            f"rerun with {key}={_show(old)}, or choose another run directory"
+        )
+    shrunk = budget_shrinks(recorded, current)
+    if shrunk is not None:
+        old, new = budget(Plain(recorded)), budget(Plain(current))
+        index = ("episodes", "env_steps").index(shrunk)
+        raise ConfigError(
+            f"{shrunk}={_show(new[index])} is not allowed with resume: {run_dir} {what} {shrunk}={_show(old[index])}; "
+            "a resumed run's budget may grow, not shrink"
+        )
+
+
+def _check_checkpoint(run_dir: Path, checkpoint: Path, current: dict) -> None:
+    try:
+        meta = checkpoint_meta(checkpoint)
+    except (OSError, ValueError, EOFError, AttributeError, IndexError, ImportError, pickle.UnpicklingError) as error:
+        raise ConfigError(unreadable_checkpoint(checkpoint, error)) from None
+    if meta["config"] is None or not isinstance(meta["episode"], int):
+        raise ConfigError(
+            f"{checkpoint} records no config (written by an older train.py), so resuming it cannot be checked: "
+            "delete it and rerun with resume=auto to start this run over"
+        )
+    _check_same_run(run_dir, meta["config"], current, "holds a checkpoint trained with")
+    metrics = run_dir / METRICS_FILE
+    rows = count_metrics_rows(metrics)
+    if rows < meta["episode"]:
+        raise ConfigError(
+            f"{metrics} holds {rows} episodes but {checkpoint} has trained {meta['episode']}: restore {METRICS_FILE}, "
+            f"or delete {CHECKPOINT_FILE} and rerun with resume=auto to start this run over"
+        )
+
+
+def _run_dir_action(run_dir: Path, resume, finished: bool = False) -> str:
     has_checkpoint = (run_dir / CHECKPOINT_FILE).exists()
-    has_run = finished or has_checkpoint or (run_dir / METRICS_FILE).exists()
+    has_run = finished or has_checkpoint or (run_dir / METRICS_FILE).exists() or (run_dir / SUMMARY_FILE).exists()
     if resume is True:
         if not has_checkpoint:
             raise ConfigError(f"resume=true is not allowed: {run_dir} holds no run to resume (no {CHECKPOINT_FILE})")
@@ -291,6 +458,11 @@ def _run_dir_action(run_dir: Path, resume) -> str:
     if resume == "auto":
         if finished:
             return "skip"
+        if not has_checkpoint and (run_dir / SUMMARY_FILE).exists():
+            raise ConfigError(
+                f"resume=auto is not allowed: {run_dir} holds a finished run with a smaller budget and no "
+                f"{CHECKPOINT_FILE} to continue from; choose another run directory"
+            )
         return "resume" if has_checkpoint else "new"
     if has_run:
         raise ConfigError(

@@ -126,9 +126,11 @@ class GroupingSweeper(BasicSweeper):
     def get_job_batch(self):
         batch = super().get_job_batch()
         size = int(self.config.population.size)
+        described = list(map(self._describe, batch, self._sweep_configs(batch)))
         if size <= 1:
-            return batch
-        jobs = [job for job in map(self._describe, batch, self._sweep_configs(batch)) if job is not None]
+            # Finished runs are skipped here too: Hydra would rewrite their .hydra/ before the job skips them.
+            return [overrides for overrides, job in zip(batch, described) if job is not None]
+        jobs = [job for job in described if job is not None]
         groups = plan_groups(jobs, size, launcher_workers(self.config.hydra.launcher))
         # Absolute: a launcher may start the group's job in another working directory.
         # Named by this process too: a second command over the same sweep directory must not
@@ -171,11 +173,11 @@ class GroupingSweeper(BasicSweeper):
         with open_dict(sweep_config):
             del sweep_config["hydra"]
         try:
-            if check_run_dir(run_dir, sweep_config.resume) == "skip":
+            if check_run_dir(run_dir, sweep_config.resume, sweep_config) == "skip":
                 print(f"already finished: {run_dir}", flush=True)
                 return None
         except ValueError:
-            pass  # the group's job reports it, after training the others
+            pass  # train.py's check refuses it up front; a run directory changed since, the group's job reports
         return {
             "overrides": list(overrides),
             "run_dir": str(run_dir.resolve()),
@@ -189,3 +191,44 @@ def group_members(cfg: DictConfig) -> tuple[list[DictConfig], list[Path]]:
     manifest = json.loads(Path(cfg.population.manifest).read_text())
     group = manifest["groups"][int(cfg.population.group)]
     return [OmegaConf.create(member["config"]) for member in group], [Path(member["run_dir"]) for member in group]
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes below ``pid`` (Linux's /proc; none elsewhere), children first."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = entry.read_text().rsplit(")", 1)[1].split()
+            children.setdefault(int(fields[1]), []).append(int(entry.parent.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def stop_workers_on_signals() -> None:
+    """SIGTERM or Ctrl-C to a sweep's main process stops its launcher's workers too.
+
+    joblib's workers (loky processes) outlive a main process killed by SIGTERM and train
+    on, orphaned. Each worker is sent SIGTERM: its checkpoints are written atomically and
+    rows logged after the last one are dropped on resume, so ``resume=auto`` finishes the sweep.
+    """
+    import signal
+
+    def stop(signum, frame):
+        for pid in _descendants(os.getpid()):
+            try:
+                os.kill(pid, signal.SIGTERM)
+            except OSError:
+                pass
+        signal.signal(signum, signal.SIG_DFL)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        os.kill(os.getpid(), signum)
+
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, stop)

@@ -11,6 +11,7 @@ import io
 import json
 import math
 import os
+import pickle
 import sys
 import time
 import zipfile
@@ -56,6 +57,59 @@ def checkpoint_problem(path: Path) -> str | None:
     except (OSError, zipfile.BadZipFile, EOFError) as error:
         return _first_line(error)
     return f"member {damaged} is damaged" if damaged else None
+
+
+class _Stub:
+    """What a checkpoint's tensors, dtypes and other torch objects read as without torch."""
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __call__(self, *args, **kwargs):
+        return None
+
+    def __setstate__(self, state):
+        pass
+
+
+class _PlainUnpickler(pickle.Unpickler):
+    """Reads a checkpoint's plain values (counters, the recorded config) and nothing else:
+    every class but plain containers reads as a stub, tensor storages as None, so no code runs."""
+
+    PLAIN = {("collections", "OrderedDict"), *(("builtins", n) for n in ("set", "frozenset", "tuple", "list", "dict", "complex"))}
+
+    def find_class(self, module, name):
+        if (module, name) in self.PLAIN:
+            return super().find_class(module, name)
+        return _Stub
+
+    def persistent_load(self, pid):
+        return None
+
+
+def checkpoint_meta(path: Path) -> dict:
+    """A checkpoint's plain entries (``episode``, ``env_steps``, ``config``: the config it was trained
+    with, as JSON), read from its archive without torch: the command-line check compares them with the
+    command's config and the run's metrics.csv. Raises OSError/ValueError for an unreadable archive."""
+    with zipfile.ZipFile(path) as archive:
+        name = next((n for n in archive.namelist() if n.endswith("/data.pkl") or n == "data.pkl"), None)
+        if name is None:
+            raise ValueError("no data.pkl in its archive")
+        state = _PlainUnpickler(io.BytesIO(archive.read(name))).load()
+    if not isinstance(state, dict):
+        raise ValueError("it holds no dict of state")
+    meta = {key: state.get(key) for key in ("episode", "env_steps")}
+    config = state.get("config")
+    meta["config"] = json.loads(config) if isinstance(config, str) else None
+    return meta
+
+
+def count_metrics_rows(path: Path) -> int:
+    """How many episode rows ``metrics.csv`` holds (0 if there is no such file)."""
+    try:
+        return len(read_metrics(path))
+    except (OSError, csv.Error, UnicodeDecodeError):
+        return 0
 
 
 def unreadable_checkpoint(path: Path, reason) -> str:
@@ -221,9 +275,13 @@ def claim_run_dir(run_dir: Path) -> str | None:
                 holder = int(path.read_text().strip() or 0)
             except (OSError, ValueError):
                 holder = 0
-            if holder and holder != os.getpid() and _alive(holder):
+            if holder == os.getpid():
+                # Two runs of this very command map to one directory (the command-line check refuses
+                # such sweeps; this is the last guard): never share a run directory.
+                return f"{run_dir} is already being trained by this command (two of its runs map to one run directory)"
+            if holder and _alive(holder):
                 return f"{run_dir} is being trained by process {holder} (another command over the same runs); rerun when it has finished"
-            path.unlink(missing_ok=True)  # a dead process's lock, or our own
+            path.unlink(missing_ok=True)  # a dead process's lock
             continue
         with os.fdopen(fd, "w") as handle:
             handle.write(f"{os.getpid()}\n")

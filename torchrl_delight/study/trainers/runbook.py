@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,6 +116,9 @@ class RunBook:
                 "env_steps": self.env_steps,
                 "wall_seconds": self.elapsed(),
                 "rng": rng_state(),
+                # What the run computes, as JSON (a plain string): a resume compares it with its own
+                # config, and the command-line check reads it without torch (runlog.checkpoint_meta).
+                "config": json.dumps(OmegaConf.to_container(self.cfg, resolve=True)),
                 **{name: part.state_dict() for name, part in self.parts.items()},
             },
         )
