@@ -1,7 +1,7 @@
 """Cost of one DQN gradient step (forward + backward + Adam), batch 64, 128 units, one thread.
 
     python benchmarks/dqn_update.py                          # every group of rows
-    python benchmarks/dqn_update.py --rows study adam replay # some of them
+    python benchmarks/dqn_update.py --rows study adam        # some of them
 
 ``reference``: the same math in plain torch (as ``benchmarks/plain_dqn.py`` writes it),
 TorchRL's ``DQNLoss`` and ``DelightDQNLoss`` (with and without its diagnostics), all with
@@ -17,7 +17,9 @@ and of 8 (whose rows are per member) against one change each:
 - ``adam``: ``MemberAdam``'s step (torch's fused kernel called directly) against the same
   step through the public ``torch.optim.adam.adam(fused=True)``;
 - ``replay``: each update samples its batch (``TransitionBuffer.sample``), built by
-  TensorDict's public constructor against its unchecked ``TensorDict._new_unsafe``.
+  TensorDict's public constructor against its unchecked ``TensorDict._new_unsafe``;
+- ``td0``: the TD(0) target through the value estimator (``value_estimate``, as the
+  library and the study compute it) against the same target computed directly.
 
 Alternated, the order flipped every round, 7 rounds of 500 updates; prints medians in
 microseconds, ratios to the first row, and each change's time as a share of
@@ -117,6 +119,19 @@ class PublicAdam(MemberAdam):
              beta2=self.betas[1], lr=lr, weight_decay=0.0, eps=self.eps, maximize=False)
 
 
+class DirectTD0(StudyDQNLoss):
+    """The study's loss with ``y = r + gamma (1 - terminated) Q_target(s', a')`` computed here
+    (a speed path that was measured and dropped)."""
+
+    def td_target(self, tensordict, next_value):
+        keys = self.value_estimator.tensor_keys
+        reward = tensordict.get(("next", keys.reward))
+        terminated = tensordict.get(("next", keys.terminated), None)
+        if terminated is None:
+            terminated = tensordict.get(("next", keys.done))
+        return reward + (self.value_estimator.gamma * next_value).masked_fill_(terminated, 0.0)
+
+
 def unchecked_tensordict(flat: dict, batch_size) -> TensorDict:
     """``replay.nested_tensordict`` built without TensorDict's checks (its private constructor)."""
     shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
@@ -191,6 +206,7 @@ def groups() -> dict[str, tuple[dict, list]]:
         "study": ("library loss", {"loss_class": DelightDQNLoss}),
         "adam": ("torch.optim.adam.adam(fused=True)", {"optimizer_class": PublicAdam}),
         "replay": ("sampled, private TensorDict build", {"sample": unchecked_tensordict}),
+        "td0": ("TD(0) computed directly", {"loss_class": DirectTD0}),
     }
     out = {"reference": ({
         "plain torch": plain_step(),
@@ -214,8 +230,8 @@ def groups() -> dict[str, tuple[dict, list]]:
 
 def main(argv=None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--rows", nargs="+", choices=["reference", "study", "adam", "replay"],
-                        default=["reference", "study", "adam", "replay"])
+    parser.add_argument("--rows", nargs="+", choices=["reference", "study", "adam", "replay", "td0"],
+                        default=["reference", "study", "adam", "replay", "td0"])
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--updates", type=int, default=500, help="timed updates per round and row")
     args = parser.parse_args(argv)

@@ -4,6 +4,7 @@ the study's loss (``StudyReinforceLoss``, as train.py builds it) against the lib
 
     python benchmarks/pg_update.py
     python benchmarks/pg_update.py --members 1 8 --envs 10 --rounds 7 --updates 200
+    python benchmarks/pg_update.py --pieces      # also the study loss without each of its speed paths
 
 A batch is what train.py's collector gives a population of ``K`` members: each member's
 ``--envs`` CartPole episodes (128-unit networks, freshly initialised, so about 20 steps
@@ -11,7 +12,10 @@ each), side by side and concatenated along time, ``[K, T]``; TD(1) advantages, a
 study's DPG. Each update takes a shallow copy of the batch (the losses write their
 advantage into it). The two losses alternate, the order flipped every round; prints
 medians in microseconds per update (and per member) and the study loss's time as a
-share of the library loss's (the median of the rounds' ratios).
+share of the library loss's (the median of the rounds' ratios). ``--pieces`` adds the
+study loss with one speed path each put back to the library's way: the policy through
+the actor's TensorDict call, ``V(s)`` not reused (the critic called again for its loss),
+the critic's loss through ``ReinforceLoss.loss_critic``, TD(1) through TorchRL's estimator.
 """
 
 from __future__ import annotations
@@ -34,6 +38,35 @@ from torchrl_delight.study.collectors import FastEpisodeCollector  # noqa: E402
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy  # noqa: E402
 from torchrl_delight.study.trainers.losses import StudyReinforceLoss  # noqa: E402
 from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads  # noqa: E402
+
+
+class LibraryPolicy(StudyReinforceLoss):
+    policy_distribution = DelightReinforceLoss.policy_distribution
+
+
+class NoValueReuse(StudyReinforceLoss):
+    def estimate_advantage(self, tensordict):
+        advantage = super().estimate_advantage(tensordict)
+        vars(self).pop("_state_value", None)
+        return advantage
+
+
+class LibraryCriticLoss(StudyReinforceLoss):
+    def loss_critic(self, tensordict):
+        vars(self).pop("_state_value", None)
+        return DelightReinforceLoss.loss_critic(self, tensordict)
+
+
+class EstimatorTD1(StudyReinforceLoss):
+    estimate_advantage = DelightReinforceLoss.estimate_advantage
+
+
+PIECES = {
+    "policy via TensorDict": LibraryPolicy,
+    "V(s) not reused": NoValueReuse,
+    "ReinforceLoss.loss_critic": LibraryCriticLoss,
+    "TD(1) via estimator": EstimatorTD1,
+}
 
 HIDDEN, GAMMA = 128, 0.99
 CARTPOLE = {"observation_size": 4, "n_actions": 2}
@@ -85,21 +118,25 @@ def main(argv=None) -> dict:
     parser.add_argument("--envs", type=int, default=10, help="episodes per member per batch")
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--updates", type=int, default=200, help="timed updates per round and loss")
+    parser.add_argument("--pieces", action="store_true", help="also the study loss without each speed path")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     results = {}
     for members in args.members:
-        torch.manual_seed(0)
-        library, shape = update_step(DelightReinforceLoss, members, args.envs)
-        study, _ = update_step(StudyReinforceLoss, members, args.envs)
-        samples = measure({"library": library, "study": study}, args.rounds, args.updates)
-        ratios = [s / lib for s, lib in zip(samples["study"], samples["library"])]
+        classes = {"library": DelightReinforceLoss, "study": StudyReinforceLoss, **(PIECES if args.pieces else {})}
+        steps = {}
+        for name, loss_class in classes.items():
+            torch.manual_seed(0)
+            steps[name], shape = update_step(loss_class, members, args.envs)
+        samples = measure(steps, args.rounds, args.updates)
         medians = {name: statistics.median(values) for name, values in samples.items()}
         print(f"K={members}, batch {list(shape)}:")
-        for name, median in medians.items():
-            print(f"  {name:8s} {median:8.0f} us/update  {median / members:8.0f} us/member")
-        print(f"  study / library: x{statistics.median(ratios):.2f} (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
-        results[members] = {**medians, "ratio": statistics.median(ratios), "shape": shape}
+        for name, median in list(medians.items()):
+            ratios = [value / lib for value, lib in zip(samples[name], samples["library"])]
+            print(f"  {name:26s} {median:8.0f} us/update  {median / members:8.0f} us/member  "
+                  f"x{statistics.median(ratios):.2f} of the library loss (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
+            medians[f"{name} / library"] = statistics.median(ratios)
+        results[members] = {**medians, "shape": shape}
     return results
 
 

@@ -34,12 +34,11 @@ import torch  # noqa: E402
 
 import population  # noqa: E402
 from throughput import job_config, pipeline  # noqa: E402
-from torchrl_delight.objectives import dqn, reinforce  # noqa: E402
 from torchrl_delight.study import collectors, replay, runlog  # noqa: E402
 from torchrl_delight.study.app import run_population  # noqa: E402
 from torchrl_delight.study.collectors import episodes  # noqa: E402
 from torchrl_delight.study.envs import slots  # noqa: E402
-from torchrl_delight.study.trainers import optim  # noqa: E402
+from torchrl_delight.study.trainers import losses, optim  # noqa: E402
 
 SPENT: dict[str, float] = defaultdict(float)
 
@@ -67,8 +66,8 @@ def instrument() -> None:
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
     timed(replay.TransitionBuffer, "add_steps", "replay add")
     timed(replay.TransitionBuffer, "sample", "replay sample (TensorDict batch)")
-    timed(reinforce.DelightReinforceLoss, "forward", "loss forward")
-    timed(dqn.DelightDQNLoss, "forward", "loss forward")
+    timed(losses.StudyReinforceLoss, "forward", "loss forward")  # the library's forward, as train.py's losses run it
+    timed(losses.StudyDQNLoss, "forward", "loss forward")
     timed(torch.Tensor, "backward", "backward")
     timed(optim.MemberAdam, "step", "Adam step")
     timed(runlog.MetricsLog, "log", "metrics.csv row")

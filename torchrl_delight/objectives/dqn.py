@@ -29,11 +29,13 @@ class DelightDQNLoss(GateSettings, DQNLoss):
 
         \mathcal{L} = \frac{1}{|B|} \sum_{(s, a, r, s') \in B} w \, \delta^2
 
-    (with ``loss_function="l2"``; other loss functions replace ``delta^2``). ``w``
-    carries no gradient. With a prioritized buffer the buffer's importance weights
-    reduce the loss as in :class:`~torchrl.objectives.DQNLoss`, and
-    ``delta^2`` is written to the ``priority`` key for
-    ``update_tensordict_priority``.
+    (with ``loss_function="l2"``; other loss functions replace ``delta^2``). With TD(0)
+    and double DQN, :math:`y = r + \gamma (1 - \text{terminated})\, Q_{\bar\theta}(s', \arg\max_{a'}
+    Q_\theta(s', a'))`, ``Q_bar`` the target network (without double DQN, the target's own
+    maximum :math:`\max_{a'} Q_{\bar\theta}(s', a')`). ``y`` and ``w`` carry no gradient.
+    With a prioritized buffer the buffer's importance weights reduce the loss as in
+    :class:`~torchrl.objectives.DQNLoss`, and ``delta^2`` is written to the ``priority``
+    key for ``update_tensordict_priority``.
 
     Args:
         value_network: a :class:`~torchrl.modules.QValueActor` or an ``nn.Module``

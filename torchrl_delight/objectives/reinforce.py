@@ -38,7 +38,11 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
 
     so a rare action that did well (``chi >> 0``) keeps its full weight and a rare
     action that did badly (``chi << 0``) is suppressed. ``A`` and ``w`` carry no
-    gradient. The critic term is :class:`~torchrl.objectives.ReinforceLoss`'s own.
+    gradient. The advantage is the batch's own, or the value estimator's: with TD(1) on
+    whole episodes, :math:`A_t = G_t - V_\phi(s_t)`, ``G_t`` the discounted
+    return-to-go. The critic term is :class:`~torchrl.objectives.ReinforceLoss`'s own,
+    :math:`\mathcal{L}_{\text{value}} = \frac{1}{B} \sum_t d(V_\phi(s_t), G_t)` (``d`` the
+    ``loss_critic_type`` distance, ``G`` the estimator's value target).
 
     Args:
         actor_network: any policy that :class:`~torchrl.objectives.ReinforceLoss`

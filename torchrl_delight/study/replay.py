@@ -19,9 +19,10 @@ def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[i
     """A TensorDict from ``{("next", "reward"): tensor, ...}`` whose tensors all lead with ``batch_size``.
 
     One call of TensorDict's (checked) constructor on the nested dict. Building it
-    without the checks (``TensorDict._new_unsafe``, a private constructor) saved about
-    60 us of a DQN update's 4-5 ms on a loaded machine (1-2%; ``benchmarks/dqn_update.py``
-    cannot resolve it), so the public one is used.
+    without the checks (``TensorDict._new_unsafe``, a private constructor) saves about
+    60 us a batch on a loaded machine, which a sampled DQN update does not show
+    (``python benchmarks/dqn_update.py --rows replay``: 0.98x for one member, 1.03x for
+    eight, within the rounds' spread), so the public one is used.
     """
     shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
     nested: dict = {}

@@ -102,7 +102,10 @@ class StudyReinforceLoss(DelightReinforceLoss):
     batch's last step: on whole episodes a handful of states) and the returns from
     :func:`td1_returns`, and the critic's loss reuses that ``V(s)`` with its graph
     instead of calling the critic again. Batches are ``[K, T]`` (a population's members
-    first, ``group_dims=1``), as the study's collectors give them.
+    first, ``group_dims=1``), as the study's collectors give them. An update is 0.74x the
+    library loss's for one member, 0.59x for eight, on ten CartPole episodes a member
+    (``python benchmarks/pg_update.py``); TD(1) gives most of it, reusing ``V(s)`` and
+    the direct policy call a few percent each.
     """
 
     def __init__(self, actor_network, critic_network, **kwargs) -> None:
@@ -181,9 +184,10 @@ class StudyDQNLoss(DelightDQNLoss):
     Its :class:`~torchrl_delight.study.modules.StackedMLP` is evaluated from the loss's
     weights (:meth:`~torchrl_delight.study.modules.StackedMLP.forward_with`), the online
     network's and the target's, with no parameters swapped into the module and no
-    TensorDict call. The target ``y`` is the library's (the value estimator's
-    ``value_estimate``): computing TD(0) here saved about 2% of an update, within the
-    benchmark's noise (``benchmarks/dqn_update.py``), so it was not kept.
+    TensorDict call (an update 0.40x the library loss's for one member, 0.50x for eight:
+    ``python benchmarks/dqn_update.py --rows study``). The target ``y`` is the library's
+    (the value estimator's ``value_estimate``): computing TD(0) here instead gave 0.99x
+    and 0.98x, within the rounds' spread (``--rows td0``), so it was not kept.
     """
 
     def __init__(self, value_network, **kwargs) -> None:

@@ -7,12 +7,14 @@ wrapper, hooks, per-parameter state checks) and ``adam``'s own checks, which for
 small networks cost more than the kernel itself.
 
 The kernel, ``torch._fused_adam_``, is a private name of torch's, kept because it pays:
-the same step through the public ``torch.optim.adam.adam(fused=True)`` costs about five
-times as much here (a 4-tensor step 260 against 50 us; ``torch.optim.Adam(fused=True)``'s
-``step()`` 420 against ``MemberAdam``'s 120 us, on a loaded machine) and a DQN update
-about 10% more (``python benchmarks/dqn_update.py --rows adam``). A torch release that
-changes the kernel's signature fails ``tests/test_optim.py``, which compares every step
-with ``torch.optim.Adam``'s.
+the same step through the public ``torch.optim.adam.adam(fused=True)`` (argument checks,
+tensors grouped by device, counts incremented by ``_foreach_add_``) costs about five
+times as much for these tensors (a 4-tensor step 260 against 50 us on a loaded machine;
+``torch.optim.Adam(fused=True).step()`` 420 against ``MemberAdam.step()``'s 120 us), and
+train.py's DQN update 1.14x for one member, 1.03x per member of eight
+(``python benchmarks/dqn_update.py --rows adam``, medians of 7 alternated rounds). A torch
+release that changes the kernel's signature fails ``tests/test_optim.py``, which compares
+every step with ``torch.optim.Adam``'s.
 """
 
 from __future__ import annotations
