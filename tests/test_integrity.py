@@ -117,7 +117,8 @@ def test_resume_allows_uncomputed_options_and_a_larger_budget_but_not_a_smaller_
     assert check(["resume=true", "episodes=3", "progress=false", "threads=2", f"hydra.run.dir={finished}"], CONFIG_DIR).action == "skip"
     assert check(["resume=auto", "episodes=3", f"hydra.run.dir={finished}"], CONFIG_DIR).action == "skip"
     assert check(["resume=true", "episodes=5", f"hydra.run.dir={finished}"], CONFIG_DIR).action == "resume"
-    assert "a resumed run's budget may grow, not shrink" in refusal("resume=true", "episodes=2", f"hydra.run.dir={finished}")
+    # A finished run whose budget is reached is skipped untouched, its config not compared.
+    assert check(["resume=true", "episodes=2", "eta=3", f"hydra.run.dir={finished}"], CONFIG_DIR).action == "skip"
 
 
 def test_a_resume_compares_with_the_checkpoints_config(tmp_path):
@@ -127,6 +128,7 @@ def test_a_resume_compares_with_the_checkpoints_config(tmp_path):
     assert message.startswith(f"eta=0.5 is not allowed with resume: {tmp_path} holds a checkpoint trained with eta=1.0")
     with pytest.raises(ConfigError, match="holds a checkpoint trained with eta=1.0"):
         train_in_process(tmp_path, "episodes=4", "eta=0.5", "resume=true")
+    assert "a resumed run's budget may grow, not shrink" in refusal("resume=true", "episodes=3", f"hydra.run.dir={tmp_path}")
 
 
 def test_resume_refuses_a_metrics_file_shorter_than_the_checkpoint(tmp_path):
@@ -157,7 +159,7 @@ def test_a_sweep_rerun_is_checked_before_anything_is_written(tmp_path):
         f"resume=false is not allowed: {tmp_path / 'seed1'} already holds a run"
     )
     assert "holds no run to resume" in refusal("-m", "seed=0,1", "episodes=3", "resume=true", f"hydra.sweep.dir={tmp_path / 'new'}")
-    message = refusal("-m", "seed=0,1", "episodes=3", "eta=2", "resume=auto", f"hydra.sweep.dir={tmp_path}", "hydra.sweep.subdir=seed${seed}")
+    message = refusal("-m", "seed=0,1", "episodes=5", "eta=2", "resume=auto", f"hydra.sweep.dir={tmp_path}", "hydra.sweep.subdir=seed${seed}")
     assert message.startswith("eta=2 is not allowed with resume:")
     (tmp_path / "seed1" / "summary.json").unlink()
     (tmp_path / "seed1" / "checkpoint.pt").write_bytes(b"PK\x03\x04 truncated")

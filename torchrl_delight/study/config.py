@@ -342,7 +342,8 @@ def _plain(cfg) -> dict:
 
 def config_difference(recorded: dict, current: dict, ignored=UNCOMPUTED_KEYS) -> tuple[str, object, object] | None:
     """The first key (in ``current``'s order, then ``recorded``'s) whose values differ, with both
-    values (``MISSING`` where a side lacks the key); None if the two configs compute the same run.
+    values; None if the two configs compute the same run. Keys on one side only (options another
+    version of train.py added or dropped) do not count.
 
     ``ignored`` keys and their sub-keys do not count, nor do the budget keys (see :func:`budget_shrinks`).
     """
@@ -351,13 +352,13 @@ def config_difference(recorded: dict, current: dict, ignored=UNCOMPUTED_KEYS) ->
     for key in [*b, *(k for k in a if k not in b)]:
         if any(key == s or key.startswith(f"{s}.") for s in skip):
             continue
-        old, new = a.get(key, MISSING), b.get(key, MISSING)
+        if key not in a or key not in b:
+            continue  # an option added (or dropped) by another version of train.py: its default keeps the old behaviour
+        old, new = a[key], b[key]
         if not _equal(old, new):
             return key, old, new
     return None
 
-
-MISSING = "<missing>"
 
 
 def _equal(a, b) -> bool:
@@ -397,9 +398,11 @@ def check_run_dir(run_dir: Path, resume, cfg=None) -> str:
     summary = read_summary(run_dir)
     checkpoint = run_dir / CHECKPOINT_FILE
     if summary is not None and resume is not False and current is not None:
-        _check_same_run(run_dir, summary.get("config") or {}, current, "was trained with")
         if _reached(summary, current):
+            # Skipped untouched, its summary naming what it was trained with (finished runs of
+            # earlier versions hold configs with other defaults: not compared).
             return "skip"
+        _check_same_run(run_dir, summary.get("config") or {}, current, "was trained with")
     action = _run_dir_action(run_dir, resume, finished=summary is not None and current is None)
     if action == "resume":
         problem = checkpoint_problem(checkpoint)
@@ -434,10 +437,8 @@ def _check_checkpoint(run_dir: Path, checkpoint: Path, current: dict) -> None:
     except (OSError, ValueError, EOFError, AttributeError, IndexError, ImportError, pickle.UnpicklingError) as error:
         raise ConfigError(unreadable_checkpoint(checkpoint, error)) from None
     if meta["config"] is None or not isinstance(meta["episode"], int):
-        raise ConfigError(
-            f"{checkpoint} records no config (written by an older train.py), so resuming it cannot be checked: "
-            "delete it and rerun with resume=auto to start this run over"
-        )
+        reason = "it records no config to check the resume against: written by another version of train.py"
+        raise ConfigError(unreadable_checkpoint(checkpoint, reason))
     _check_same_run(run_dir, meta["config"], current, "holds a checkpoint trained with")
     metrics = run_dir / METRICS_FILE
     rows = count_metrics_rows(metrics)
