@@ -197,8 +197,105 @@ def read_metrics(path: Path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
+# The compact record of training a summary carries (``compact_record``): what the report's curves
+# and late diagnostics read where only the summaries are kept (a clean checkout commits no metrics.csv).
+CURVE_POINTS = 100
+CURVE_KEYS = ("curve", "curve_diagnostics")  # their lists are written one per line (write_summary)
+# Diagnostics averaged over the last WINDOW episodes ("late"), where the run logged them; and
+# every loss_* column. Those in CURVE_DIAGNOSTICS are also kept at the curve's points.
+LATE_COLUMNS = (
+    "gate_mean", "gate_std", "gate_kept_fraction", "gate_surprisal_corr", "delight_mean", "surprisal_mean", "entropy",
+    "surprisal_negative_fraction", "surprisal_clipped_fraction", "td_error_abs_mean", "staleness_mean", "staleness_max",
+)
+CURVE_DIAGNOSTICS = ("gate_mean", "staleness_mean", "staleness_max")
+
+
+def trailing_mean(values: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Mean over each episode's last ``window`` episodes (itself included), skipping NaNs; NaN where none is finite."""
+    finite = np.isfinite(values)
+    sums = np.cumsum(np.where(finite, values, 0.0))
+    counts = np.cumsum(finite)
+    sums[window:] = sums[window:] - sums[:-window]
+    counts[window:] = counts[window:] - counts[:-window]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
+def _column(rows: list[dict], key: str) -> np.ndarray:
+    out = np.empty(len(rows))
+    for i, row in enumerate(rows):
+        try:
+            out[i] = float(row.get(key))
+        except (TypeError, ValueError):
+            out[i] = math.nan
+    return out
+
+
+def _rounded(value: float, digits: int):
+    """A JSON number to ``digits`` significant digits, or None for NaN and infinities."""
+    value = float(value)
+    return float(f"{value:.{digits}g}") if math.isfinite(value) else None
+
+
+def compact_record(rows: list[dict], points: int = CURVE_POINTS) -> dict:
+    """The summary's compact record of a run's metrics rows (``metrics.csv``'s, as read back):
+
+    - ``curve``: ``env_steps``, ``points`` evenly spaced points ``k * E / points`` (k = 1..points,
+      E the run's last episode's env steps), and ``mean50_return`` there: the trailing 50-episode mean
+      return of the last episode ended by that point (null before the first episode ends); the last
+      point is the run's final mean50 return;
+    - ``late``: each diagnostics column the run logged (LATE_COLUMNS and every ``loss_*`` column),
+      averaged over its last 50 episodes (NaNs skipped; a column never logged is left out);
+    - ``curve_diagnostics``: of CURVE_DIAGNOSTICS those logged, their trailing 50-episode means at the
+      curve's points (``curve["env_steps"]``).
+
+    Curve values keep 4 significant digits, late ones 6: a few KB in all. Empty for no rows.
+    """
+    if not rows:
+        return {}
+    steps = _column(rows, "env_steps")
+    end = float(steps[-1])
+    grid = [int(round(k * end / points)) for k in range(1, points + 1)]
+    picks = np.searchsorted(steps, grid, side="right") - 1  # the last episode ended by each point
+
+    def at_points(values: np.ndarray) -> list:
+        return [_rounded(values[i], 4) if i >= 0 else None for i in picks]
+
+    columns = [key for key in rows[0] if key in LATE_COLUMNS or key.startswith("loss_")]
+    late, diagnostics = {}, {}
+    for key in columns:
+        values = _column(rows, key)
+        tail = values[-WINDOW:]
+        if not np.isfinite(tail).any():
+            continue
+        late[key] = _rounded(np.nanmean(tail), 6)
+        if key in CURVE_DIAGNOSTICS:
+            diagnostics[key] = at_points(trailing_mean(values))
+    record = {"curve": {"env_steps": grid, "mean50_return": at_points(_column(rows, "mean50_return"))}, "late": late}
+    if diagnostics:
+        record["curve_diagnostics"] = diagnostics
+    return record
+
+
+def summary_text(summary: dict) -> str:
+    """``summary`` as indented JSON, with each list under CURVE_KEYS on one line (100 points a list)."""
+    inline, shown = {}, dict(summary)
+    for name in CURVE_KEYS:
+        if isinstance(shown.get(name), dict):
+            shown[name] = dict(shown[name])
+            for key, value in shown[name].items():
+                if isinstance(value, list):
+                    marker = f"@inline{len(inline)}@"
+                    inline[json.dumps(marker)] = json.dumps(value)
+                    shown[name][key] = marker
+    text = json.dumps(shown, indent=2, sort_keys=False)
+    for marker, value in inline.items():
+        text = text.replace(marker, value, 1)
+    return text + "\n"
+
+
 def write_summary(run_dir: Path, summary: dict) -> None:
-    atomic_write_text(Path(run_dir) / SUMMARY_FILE, json.dumps(summary, indent=2, sort_keys=False) + "\n")
+    atomic_write_text(Path(run_dir) / SUMMARY_FILE, summary_text(summary))
 
 
 def read_summary(run_dir: Path) -> dict | None:

@@ -20,6 +20,12 @@ Writes, under ``--out``:
   runs exist (the continuous study): DPG, REINFORCE and PPO on each task, a winner only
   where one interval lies above both others', learning curves against env steps, and the
   shares of negative and of clipped surprisals;
+- ``ppo_loop.md``, ``ppo_loop_curves.png`` and ``ppo_loop_staleness.png`` where a sweep holds the
+  delight gate in PPO's loop (``+experiment=ppo_loop``): PPO, DG at each eta and the vanilla twin at
+  PPO's epochs and at one epoch, per task: final mean50 with CIs, DG's verdicts against PPO and
+  against the twin with their margins, counts of wins, ties and losses, late gate and staleness
+  diagnostics; curves and staleness over training, from the summaries' compact records (no
+  metrics.csv needed);
 - ``curves_<task>.png``: mean50 over episodes, gated vs vanilla, mean with a CI band;
 - ``gate_diagnostics.png`` (and ``gate_diagnostics_eta.png``, per task and advantage
   setting): gate mean and policy entropy over training, as 50-episode trailing means.
@@ -34,6 +40,7 @@ from pathlib import Path
 
 from torchrl_delight.study.report.continuous import continuous_arms, continuous_markdown, plot_continuous
 from torchrl_delight.study.report.figures import plot_curves, plot_diagnostics, plot_eta_sweep, plot_relative, plot_spread
+from torchrl_delight.study.report.ppo_loop import loop_roots, plot_ppo_loop, ppo_loop_arms, ppo_loop_markdown
 from torchrl_delight.study.report.runs import STUDY_VARIANT, Run, find_runs, metric_of, variant_of
 from torchrl_delight.study.report.stats import bootstrap_ci, curve_band, rolling_mean, winner
 from torchrl_delight.study.report.tables import (
@@ -47,7 +54,8 @@ def report(roots: list[Path], out: Path) -> dict:
     unlogged = sum(not run.rows for run in runs)
     if unlogged:
         print(f"note: {unlogged} of {len(runs)} runs have no metrics.csv: the tables count them, the curves and "
-              "diagnostics leave them out (rerun their sweep to regenerate them)", file=sys.stderr)
+              "diagnostics leave them out (rerun their sweep to regenerate them); the PPO-loop tables and figures read "
+              "the summaries alone", file=sys.stderr)
     if not runs:
         raise SystemExit(f"error: no finished runs under {', '.join(map(str, roots))} (looked for run directories with a complete summary.json)")
     out.mkdir(parents=True, exist_ok=True)
@@ -58,18 +66,24 @@ def report(roots: list[Path], out: Path) -> dict:
     (out / "table.md").write_text(table_markdown(rows))
     written = [out / "table.md"]
     grid = eta_grid(runs)
+    # The PPO-loop sweeps' runs have their own tables; their PPO runs are not the continuous study's.
+    in_loop = loop_roots(runs)
+    continuous_runs = [run for run in runs if run.root not in in_loop]
+    loop_arms = ppo_loop_arms(runs)
     for name, text in (("eta_sweep.md", eta_markdown(grid) if any(len(v["etas"]) > 1 for v in grid.values()) else None),
                        ("eta_controls.md", controls_markdown(grid)),
                        ("relative_temperature.md", relative_markdown(grid)),
                        ("dqn_eta_sweep.md", dqn_eta_markdown(study_runs)),
-                       ("continuous.md", continuous_markdown(continuous_arms(runs)))):
+                       ("continuous.md", continuous_markdown(continuous_arms(continuous_runs))),
+                       ("ppo_loop.md", ppo_loop_markdown(loop_arms))):
         if text is not None:
             (out / name).write_text(text)
             written.append(out / name)
     # Curves need each run's metrics.csv; the tables read its summary.json alone.
     logged = [run for run in study_runs if run.rows]
     written += plot_curves(logged, out)
-    written += plot_continuous(continuous_arms([run for run in runs if run.rows]), out)
+    written += plot_continuous(continuous_arms([run for run in continuous_runs if run.rows]), out)
+    written += plot_ppo_loop(loop_arms, out)  # from the summaries: every run counts
     for path in (plot_eta_sweep(grid, out), plot_spread(grid, out), plot_relative(grid, out),
                  plot_diagnostics(logged, out, by_eta=False), plot_diagnostics(logged, out, by_eta=True)):
         if path is not None:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from torchrl_delight.study.runlog import METRICS_FILE, SUMMARY_FILE, read_metrics, read_summary
+
+RECORD_KEYS = ("curve", "late", "curve_diagnostics")
 
 # Task -> (metrics column, label, higher is better). The study reports lengths where
 # rewards are a constant per step, and rewards for LunarLander.
@@ -46,6 +48,11 @@ class Run:
     final: dict
     rows: list[dict]
     variant: str = STUDY_VARIANT  # what the run changes from the study's method: see variant_of
+    epochs: int | None = None  # method.epochs: the PPO loop's passes over each rollout (None for other loops)
+    root: Path | None = None  # the sweep (or run) directory it was found under
+    # The summary's compact record (runlog.compact_record): "curve", "late", "curve_diagnostics";
+    # empty for a summary written before it was recorded.
+    record: dict = field(default_factory=dict)
 
     @property
     def tuned(self) -> bool:
@@ -122,6 +129,9 @@ def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
                                "mean50_length": summary["final_mean50_length"]},
                         rows=read_metrics(metrics_path) if metrics_path.exists() else [],
                         variant=variant_of(cfg["method"]),
+                        epochs=int(cfg["method"]["epochs"]) if cfg["method"].get("epochs") is not None else None,
+                        root=Path(root),
+                        record={key: summary[key] for key in RECORD_KEYS if isinstance(summary.get(key), dict)},
                     )
                 )
             except (KeyError, TypeError, ValueError, OSError) as error:
@@ -130,10 +140,15 @@ def find_runs(roots: list[Path]) -> tuple[list[Run], list[str]]:
 
 
 def _without_duplicates(runs: list[Run], warnings: list[str]) -> list[Run]:
-    """One run per (setting, gate, eta, seed): the same seed twice would shrink the CIs falsely."""
+    """One run per (setting, gate, eta, epochs, seed): the same seed twice would shrink the CIs falsely.
+
+    A sweep holding the delight arms in PPO's loop (family ``ppo_pg``) is its own experiment: its PPO
+    runs are not the continuous study's PPO runs of the same seed."""
+    loop_roots = {run.root for run in runs if run.family == "ppo_pg"}
     seen: dict[tuple, Run] = {}
     for run in runs:
-        key = (*run.setting, run.variant, run.gated, run.eta if run.tuned else None, run.seed)
+        key = (*run.setting, run.variant, run.gated, run.eta if run.tuned else None, run.epochs, run.seed,
+               run.root in loop_roots)
         if key in seen:
             warnings.append(f"warning: skipping {run.path}: same setting and seed as {seen[key].path}")
         else:

@@ -10,7 +10,9 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_delight.study.config import ConfigError, budget
-from torchrl_delight.study.runlog import BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, unreadable_checkpoint, write_summary
+from torchrl_delight.study.runlog import (
+    BASE_COLUMNS, CHECKPOINT_FILE, MetricsLog, Progress, compact_record, read_metrics, unreadable_checkpoint, write_summary,
+)
 from torchrl_delight.study.trainers.checkpoints import load_checkpoint, rng_state, save_checkpoint, set_rng_state
 
 
@@ -138,6 +140,10 @@ class RunBook:
             "final_mean50_return": self.metrics.mean50_return,
             "final_mean50_length": self.metrics.mean50_length,
             "config": OmegaConf.to_container(self.cfg, resolve=True),
+            # The learning curve and late diagnostics, compact (runlog.compact_record): the report reads
+            # them where only the summaries are kept. From metrics.csv, read back: it holds every episode
+            # of the run, those before a resume included (flushed row by row, truncated to the checkpoint's).
+            **compact_record(read_metrics(self.metrics.path)),
         }
         write_summary(self.run_dir, summary)
         return summary
