@@ -1,0 +1,7 @@
+# @package _global_
+# PPO-loop arm: the delight gate in PPO's loop at eta = 1, one epoch a rollout (no stale data).
+defaults:
+  - override /method: ppo_dg
+eta: 1
+method:
+  epochs: 1

@@ -1,0 +1,5 @@
+# @package _global_
+# PPO-loop arm: the delight gate in PPO's loop at eta = 1, at PPO's epochs.
+defaults:
+  - override /method: ppo_dg
+eta: 1
