@@ -16,10 +16,11 @@ and of 8 (whose rows are per member) against one change each:
   library's ``DelightDQNLoss`` with the same settings;
 - ``adam``: ``MemberAdam``'s step (torch's fused kernel called directly) against the same
   step through the public ``torch.optim.adam.adam(fused=True)``;
-- ``replay``: each update samples its batch (``TransitionBuffer.sample``), built by
-  TensorDict's public constructor against its unchecked ``TensorDict._new_unsafe``;
-- ``td0``: the TD(0) target through the value estimator (``value_estimate``, as the
-  library and the study compute it) against the same target computed directly.
+- ``replay``: each update samples its batch (``TransitionBuffer.sample``), built as the
+  replay builds it (``TensorDict._new_unsafe``, unchecked) against TensorDict's public
+  constructor;
+- ``td0``: the TD(0) target computed directly (as the study's loss does) against the
+  value estimator's ``value_estimate`` (as the library loss does).
 
 Alternated, the order flipped every round, 7 rounds of 500 updates; prints medians in
 microseconds, ratios to the first row, and each change's time as a share of
@@ -119,21 +120,14 @@ class PublicAdam(MemberAdam):
              beta2=self.betas[1], lr=lr, weight_decay=0.0, eps=self.eps, maximize=False)
 
 
-class DirectTD0(StudyDQNLoss):
-    """The study's loss with ``y = r + gamma (1 - terminated) Q_target(s', a')`` computed here
-    (a speed path that was measured and dropped)."""
+class EstimatorTD0(StudyDQNLoss):
+    """The study's loss with its TD(0) target from the value estimator, as the library's."""
 
-    def td_target(self, tensordict, next_value):
-        keys = self.value_estimator.tensor_keys
-        reward = tensordict.get(("next", keys.reward))
-        terminated = tensordict.get(("next", keys.terminated), None)
-        if terminated is None:
-            terminated = tensordict.get(("next", keys.done))
-        return reward + (self.value_estimator.gamma * next_value).masked_fill_(terminated, 0.0)
+    td_target = DelightDQNLoss.td_target
 
 
-def unchecked_tensordict(flat: dict, batch_size) -> TensorDict:
-    """``replay.nested_tensordict`` built without TensorDict's checks (its private constructor)."""
+def public_tensordict(flat: dict, batch_size) -> TensorDict:
+    """``replay.nested_tensordict`` built by TensorDict's public (checked) constructor."""
     shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
     nested: dict = {}
     for key, tensor in flat.items():
@@ -141,11 +135,7 @@ def unchecked_tensordict(flat: dict, batch_size) -> TensorDict:
         for part in key[:-1]:
             node = node.setdefault(part, {})
         node[key[-1]] = tensor
-
-    def build(node: dict) -> TensorDict:
-        return TensorDict._new_unsafe({k: build(v) if isinstance(v, dict) else v for k, v in node.items()}, batch_size=shape)
-
-    return build(nested)
+    return TensorDict(nested, batch_size=shape)
 
 
 def population_step(members: int, loss_class=StudyDQNLoss, optimizer_class=MemberAdam, sample=None):
@@ -205,8 +195,8 @@ def groups() -> dict[str, tuple[dict, list]]:
     compared = {
         "study": ("library loss", {"loss_class": DelightDQNLoss}),
         "adam": ("torch.optim.adam.adam(fused=True)", {"optimizer_class": PublicAdam}),
-        "replay": ("sampled, private TensorDict build", {"sample": unchecked_tensordict}),
-        "td0": ("TD(0) computed directly", {"loss_class": DirectTD0}),
+        "replay": ("sampled, public TensorDict", {"sample": public_tensordict}),
+        "td0": ("TD(0) through value_estimate", {"loss_class": EstimatorTD0}),
     }
     out = {"reference": ({
         "plain torch": plain_step(),
@@ -220,7 +210,7 @@ def groups() -> dict[str, tuple[dict, list]]:
         rows, pairs = {}, []
         for members in (1, 8):
             size = f"{members} member" + ("s" if members > 1 else "")
-            base = f"train.py's update ({size})" if group != "replay" else f"sampled, public TensorDict ({size})"
+            base = f"train.py's update ({size})" if group != "replay" else f"train.py's update, sampled ({size})"
             rows[base] = population_step(members, sample=replay.nested_tensordict if group == "replay" else None)
             rows[f"{label} ({size})"] = population_step(members, **change)
             pairs.append((base, f"{label} ({size})", members))

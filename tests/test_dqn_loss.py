@@ -346,3 +346,20 @@ def test_a_copy_of_the_study_loss_trains_its_own_parameters_and_target():
         for value in twin.target_value_network_params.values(True, True):
             value.zero_()
     assert not torch.allclose(twin(batch.clone())["loss"], study(batch.clone())["loss"])
+
+
+def test_the_study_losss_td0_target_is_the_estimators_computed_directly():
+    _, study, batch = study_pair(2, eta=torch.ones(2))
+    next_value = torch.randn(2, 24, 1)
+    next_value[0, 0] = float("inf")  # a terminal transition bootstraps 0 from any value
+    batch.get(("next", "terminated"))[0, 0] = True
+    expected = study.value_estimator.value_estimate(batch, next_value=next_value.nan_to_num(posinf=0.0))
+    torch.testing.assert_close(study.td_target(batch, next_value.clone()), expected)
+    calls = []
+    original = type(study.value_estimator).value_estimate
+    type(study.value_estimator).value_estimate = lambda self, *a, **k: calls.append(1) or original(self, *a, **k)
+    try:
+        study(batch.clone())
+    finally:
+        type(study.value_estimator).value_estimate = original
+    assert calls == []  # computed directly

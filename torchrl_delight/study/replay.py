@@ -18,11 +18,13 @@ from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer
 def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[int, ...]) -> TensorDict:
     """A TensorDict from ``{("next", "reward"): tensor, ...}`` whose tensors all lead with ``batch_size``.
 
-    One call of TensorDict's (checked) constructor on the nested dict. Building it
-    without the checks (``TensorDict._new_unsafe``, a private constructor) saves about
-    60 us a batch on a loaded machine, which a sampled DQN update does not show
-    (``python benchmarks/dqn_update.py --rows replay``: 0.98x for one member, 1.03x for
-    eight, within the rounds' spread), so the public one is used.
+    Built without TensorDict's per-entry checks, by its private constructor
+    ``TensorDict._new_unsafe``: the layout is fixed and consistent, and the checks are a
+    measurable share of a sampled DQN update. With TensorDict's public constructor a
+    batch costs about 50 us more here, and train.py's update with its sample 1.03-1.05x
+    as long for a solo run, 0.98-1.02x per member of eight (three runs of ``python
+    benchmarks/dqn_update.py --rows replay``, medians of 9-15 alternated rounds).
+    ``tests/test_collectors.py`` checks the batches it builds against TorchRL's own.
     """
     shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
     nested: dict = {}
@@ -31,7 +33,13 @@ def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[i
         for part in key[:-1]:
             node = node.setdefault(part, {})
         node[key[-1]] = tensor
-    return TensorDict(nested, batch_size=shape)
+    return _build(nested, shape)
+
+
+def _build(nested: dict, shape: torch.Size) -> TensorDict:
+    return TensorDict._new_unsafe(
+        {k: _build(v, shape) if isinstance(v, dict) else v for k, v in nested.items()}, batch_size=shape
+    )
 
 
 def transition_layout(obs_size: int) -> dict[tuple, tuple[tuple, np.dtype]]:

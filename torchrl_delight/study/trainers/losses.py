@@ -5,8 +5,9 @@ The delight losses are the library's, as subclasses for the study's own networks
 (:mod:`torchrl_delight.study.modules`: a :class:`~torchrl_delight.study.modules.StackedMLP`
 per network). Knowing those networks, they call them as modules, or from their weights
 (:meth:`~torchrl_delight.study.modules.StackedMLP.forward_with`: the DQN target network),
-instead of through their TensorDict interface with parameters swapped in, and DPG's TD(1)
-on whole episodes is computed directly instead of by TorchRL's value estimator. The
+instead of through their TensorDict interface with parameters swapped in, and compute
+the study's estimates (TD(0) for DQN, TD(1) on whole episodes for DPG) directly instead
+of through TorchRL's value estimators. The
 numbers are the library losses' (tests/test_dqn_loss.py, tests/test_reinforce_loss.py);
 ``benchmarks/dqn_update.py`` and ``benchmarks/pg_update.py`` time each against its
 library loss.
@@ -20,7 +21,7 @@ from omegaconf import DictConfig
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
-from torchrl.objectives.value import TD1Estimator
+from torchrl.objectives.value import TD0Estimator, TD1Estimator
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 from torchrl_delight.study.config import surprisal_clip
@@ -184,10 +185,12 @@ class StudyDQNLoss(DelightDQNLoss):
     Its :class:`~torchrl_delight.study.modules.StackedMLP` is evaluated from the loss's
     weights (:meth:`~torchrl_delight.study.modules.StackedMLP.forward_with`), the online
     network's and the target's, with no parameters swapped into the module and no
-    TensorDict call (an update 0.40x the library loss's for one member, 0.50x for eight:
-    ``python benchmarks/dqn_update.py --rows study``). The target ``y`` is the library's
-    (the value estimator's ``value_estimate``): computing TD(0) here instead gave 0.99x
-    and 0.98x, within the rounds' spread (``--rows td0``), so it was not kept.
+    TensorDict call (the library loss's update takes 2.3x as long for one member, 2.0x
+    for eight: ``python benchmarks/dqn_update.py --rows study``). With a plain TD(0)
+    estimator the target is computed here, ``y = r + gamma (1 - terminated) Q_target(s', a')``
+    (a terminal transition bootstraps exactly 0, as TorchRL's ``td0_return_estimate``
+    does for finite values): through the estimator's ``value_estimate`` an update takes
+    1.02-1.05x as long for one member, 1.00-1.06x for eight (three runs of ``--rows td0``).
     """
 
     def __init__(self, value_network, **kwargs) -> None:
@@ -217,6 +220,17 @@ class StudyDQNLoss(DelightDQNLoss):
         if not self.delay_value:
             return next_online, next_online
         return StackedMLP.forward_with(following, self._weights(self.target_value_network_params)), next_online
+
+    def td_target(self, tensordict: TensorDictBase, next_value: torch.Tensor) -> torch.Tensor:
+        estimator = self.value_estimator
+        keys = estimator.tensor_keys
+        if not plain_estimator(estimator, TD0Estimator) or tensordict.get(keys.steps_to_next_obs, None) is not None:
+            return super().td_target(tensordict, next_value)
+        reward = tensordict.get(("next", keys.reward))
+        terminated = tensordict.get(("next", keys.terminated), None)
+        if terminated is None:
+            terminated = tensordict.get(("next", keys.done))
+        return reward + (estimator.gamma * next_value).masked_fill_(terminated, 0.0)
 
 
 def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> StudyReinforceLoss:
