@@ -180,3 +180,30 @@ def test_per_group_gate_kinds_and_flags_are_checked():
         make_loss(gate=["sigmoid", "none"], group_dims=1)(batch.clone())
     with pytest.raises(ValueError, match=r"normalize_advantage has shape \(2,\) but the batch has groups of shape \(3,\)"):
         make_loss(normalize_advantage=[True, False], group_dims=1)(batch.clone())
+
+
+def test_every_diagnostic_is_per_group_also_where_the_policy_has_no_closed_form_entropy():
+    # A tanh-squashed Gaussian has no closed-form entropy: its entropy diagnostic is NaN for
+    # each group, shaped like the others, also for a batch without a padding mask.
+    from tensordict.nn import NormalParamExtractor, TensorDictModule
+    from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+
+    torch.manual_seed(0)
+    actor = ProbabilisticActor(
+        TensorDictModule(nn.Sequential(nn.Linear(3, 2), NormalParamExtractor()), in_keys=["observation"],
+                         out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"], distribution_class=TanhNormal, return_log_prob=True,
+    )
+    loss = DelightReinforceLoss(actor, ValueOperator(nn.Linear(3, 1), in_keys=["observation"]), group_dims=1,
+                                surprisal_clip=10.0)
+    groups, steps = 3, 8
+    batch = TensorDict({
+        "observation": torch.randn(groups, steps, 3),
+        "action": torch.rand(groups, steps, 1) * 1.8 - 0.9,
+        "advantage": torch.randn(groups, steps, 1),
+        "value_target": torch.randn(groups, steps, 1),
+    }, [groups, steps])
+    out = loss(batch)
+    for key in loss.diagnostic_keys:
+        assert out[key].shape == (groups,), key
+    assert out["entropy"].isnan().all() and out["gate_mean"].isfinite().all()

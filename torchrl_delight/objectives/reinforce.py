@@ -211,7 +211,7 @@ class DelightReinforceLoss(GateSettings, ReinforceLoss):
                 surprisal_negative_fraction=(raw_ell < 0).to(weight.dtype),
                 surprisal_clipped_fraction=clipped.to(weight.dtype),
             ))
-            out["entropy"] = _mean_entropy(entropy, mask, self.group_dims)
+            out["entropy"] = _mean_entropy(entropy, mask, self.group_dims, groups=log_prob.shape[: self.group_dims])
         return TensorDict(self._selected(out), batch_size=[])
 
     def estimate_advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -323,9 +323,11 @@ def _aligned(entropy: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     return entropy
 
 
-def _mean_entropy(entropy: torch.Tensor | None, mask: torch.Tensor | None, group_dims: int = 0) -> torch.Tensor:
+def _mean_entropy(
+    entropy: torch.Tensor | None, mask: torch.Tensor | None, group_dims: int, groups: torch.Size
+) -> torch.Tensor:
+    """The mean entropy per group (shape ``groups``); NaN for each where the policy has no closed form."""
     if entropy is None:
-        groups = mask.shape[:group_dims] if mask is not None else ()
         return torch.full(groups, float("nan"))
     entropy = entropy.detach()
     if mask is not None:
