@@ -103,10 +103,11 @@ class StudyReinforceLoss(DelightReinforceLoss):
     batch's last step: on whole episodes a handful of states) and the returns from
     :func:`td1_returns`, and the critic's loss reuses that ``V(s)`` with its graph
     instead of calling the critic again. Batches are ``[K, T]`` (a population's members
-    first, ``group_dims=1``), as the study's collectors give them. An update is 0.74x the
-    library loss's for one member, 0.59x for eight, on ten CartPole episodes a member
-    (``python benchmarks/pg_update.py``); TD(1) gives most of it, reusing ``V(s)`` and
-    the direct policy call a few percent each.
+    first, ``group_dims=1``), as the study's collectors give them. An update takes
+    0.74-0.75x the library loss's time for one member and 0.59-0.66x for eight, on ten
+    CartPole episodes a member (0.61x on one episode; ``python benchmarks/pg_update.py``);
+    TD(1) gives most of it (without it 0.86x and 0.93x, ``--pieces``), the critic's loss
+    from the reused ``V(s)`` and the direct policy call a few percent each.
     """
 
     def __init__(self, actor_network, critic_network, **kwargs) -> None:
