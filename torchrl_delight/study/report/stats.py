@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from torchrl_delight.study.report.runs import Run
+from torchrl_delight.study.runlog import trailing_mean
 
 BOOTSTRAP_SAMPLES = 10_000
 
@@ -36,15 +37,8 @@ def curve_band(curves: list[np.ndarray], samples: int = 1000, seed: int = 0):
     return mean, np.nanquantile(means, 0.025, axis=0), np.nanquantile(means, 0.975, axis=0)
 
 
-def rolling_mean(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over up to ``window`` episodes, skipping NaNs (episodes without an update)."""
-    finite = np.isfinite(values)
-    sums = np.cumsum(np.where(finite, values, 0.0))
-    counts = np.cumsum(finite)
-    sums[window:] = sums[window:] - sums[:-window]
-    counts[window:] = counts[window:] - counts[:-window]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+# Trailing mean over up to ``window`` episodes, skipping NaNs (episodes without an update): the run log's.
+rolling_mean = trailing_mean
 
 
 @dataclass

@@ -39,6 +39,20 @@ def per_member_number(values: list[float]) -> float | torch.Tensor:
     return torch.tensor(shared) if isinstance(shared, list) else shared
 
 
+def policy_gate_settings(cfgs: list[DictConfig], task: dict) -> dict:
+    """A policy-gradient population's gate settings, as the delight loss takes them: each member's
+    eta, gate kind and threshold, and the surprisal clip and temperature the members share."""
+    method = cfgs[0].method
+    return {
+        "eta": torch.tensor([float(cfg.eta) for cfg in cfgs]),
+        "gate": per_member([cfg.method.gate for cfg in cfgs]),
+        "threshold": per_member_number([float(cfg.method.threshold) for cfg in cfgs]),
+        "surprisal_clip": surprisal_clip(method, task),
+        "temperature": method.temperature,
+        "temperature_floor": float(method.temperature_floor),
+    }
+
+
 def plain_estimator(estimator, kind) -> bool:
     """``estimator`` is TorchRL's ``kind`` itself (not a subclass), without reward averaging."""
     return type(estimator) is kind and not estimator.average_rewards
@@ -245,12 +259,7 @@ def make_pg_loss(cfgs: list[DictConfig], actor, critic, task: dict) -> StudyRein
     loss = StudyReinforceLoss(
         actor,
         critic,
-        eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
-        gate=per_member([cfg.method.gate for cfg in cfgs]),
-        threshold=per_member_number([float(cfg.method.threshold) for cfg in cfgs]),
-        surprisal_clip=surprisal_clip(method, task),
-        temperature=method.temperature,
-        temperature_floor=float(method.temperature_floor),
+        **policy_gate_settings(cfgs, task),
         surprisal_pairing=method.surprisal_pairing,
         entropy_bonus=method.entropy_bonus,
         normalize_advantage=per_member([bool(cfg.method.normalize_advantage) for cfg in cfgs]),

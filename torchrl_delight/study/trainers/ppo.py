@@ -25,12 +25,12 @@ from tensordict import TensorDictBase
 
 from torchrl_delight.study.collectors import TanhNormalActions
 from torchrl_delight.study.collectors.rollouts import RolloutCollector
-from torchrl_delight.study.config import budget, surprisal_clip
+from torchrl_delight.study.config import budget
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy
 from torchrl_delight.study.trainers.harness import Harness
 from torchrl_delight.study.trainers.losses import (
-    StudyReinforceLoss, make_ppo_loss, per_member, per_member_number,
+    StudyReinforceLoss, make_ppo_loss, policy_gate_settings,
 )
 from torchrl_delight.study.trainers.optim import clear_grads, clip_member_grad_norms
 
@@ -149,19 +149,12 @@ def standardize_as_ppo(advantage: torch.Tensor, exclude_dims) -> torch.Tensor:
 
 def make_ppo_pg_loss(cfgs: list[DictConfig], actor, critic) -> PPOLoopReinforceLoss:
     """The delight arms' loss for a population's members (each its own eta, threshold and gate kind)."""
-    method = cfgs[0].method
-    task = describe(cfgs[0].env.id)
     ppo = make_ppo_loss(cfgs, actor, critic)
     return PPOLoopReinforceLoss(
         actor,
         critic,
         ppo,
-        eta=torch.tensor([float(cfg.eta) for cfg in cfgs]),
-        gate=per_member([cfg.method.gate for cfg in cfgs]),
-        threshold=per_member_number([float(cfg.method.threshold) for cfg in cfgs]),
-        surprisal_clip=surprisal_clip(method, task),
-        temperature=method.temperature,
-        temperature_floor=float(method.temperature_floor),
+        **policy_gate_settings(cfgs, describe(cfgs[0].env.id)),
         normalize_advantage=False,  # standardised as PPO does, before the gate (forward)
         group_dims=1,
         reduction="none",  # per-sample losses: each member's is its minibatch mean, as PPO's
