@@ -23,6 +23,8 @@ TINY_RUNS = {
         "--frames", "300", "--random-frames", "100", "--frames-per-batch", "50", "--updates-per-batch", "4",
         "--log-every", "100",
     ],
+    "dg_ppo.py": ["--frames", "256", "--frames-per-batch", "128", "--epochs", "2", "--minibatch-size", "64",
+                  "--log-every", "128"],
 }
 
 
@@ -76,6 +78,21 @@ def test_example_is_deterministic_for_a_seed(name, argv, capsys):
     assert len(outputs[0]) >= 2
 
 
+def test_dg_ppo_is_deterministic_for_a_seed(capsys):
+    # As the test above, with the ungated arm and a minibatch size that leaves part of each rollout out
+    # of an epoch. Its replay buffer's storage logs its allocation through TorchRL's logger, timestamped,
+    # to stdout when no earlier test imported TorchRL: that line is left out.
+    main = load_example("dg_ppo.py")["main"]
+    argv = ["--frames", "128", "--frames-per-batch", "64", "--epochs", "2", "--minibatch-size", "24",
+            "--log-every", "64", "--gate", "none"]
+    outputs = []
+    for _ in range(2):
+        main(["--seed", "3", *argv])
+        outputs.append([line for line in without_timings(capsys.readouterr().out) if "[torchrl][" not in line])
+    assert outputs[0] == outputs[1]
+    assert len(outputs[0]) >= 2
+
+
 def changed(before: list[torch.Tensor], module: torch.nn.Module) -> bool:
     return all(not torch.equal(old, new) for old, new in zip(before, module.parameters()))
 
@@ -125,3 +142,48 @@ def test_dqn_builders_make_one_gated_update_with_prioritized_replay():
     assert all(not torch.equal(a, b) for a, b in zip(target_before, target_after))  # the soft update moved it
     assert total_priority(0, len(replay_buffer)) != priorities_before  # the sample's priorities were rewritten
     assert 0 < out["gate_mean"] < 1 and math.isfinite(out["td_error_abs_mean"])
+
+
+def test_dg_ppo_builders_make_one_gated_epoch_loop_with_gae_recomputed():
+    example = load_example("dg_ppo.py")
+    env = example["make_env"](0)
+    actor, critic = example["make_actor"](env, 32), example["make_critic"](env, 32)
+    advantage = example["make_advantage"](critic, gamma=0.99, lmbda=0.95)
+    loss = example["make_loss"](actor, critic, eta=1.0, gate="sigmoid")
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    replay_buffer = example["make_replay_buffer"](128, 32, seed=0)
+    collector = example["make_collector"](env, actor, frames_per_batch=128, total_frames=128)
+    try:
+        batch = next(iter(collector))
+    finally:
+        collector.shutdown()
+    assert batch.shape == (128,)
+    seen = []
+    sample = replay_buffer.sample
+
+    def recording_sample(*args, **kwargs):
+        minibatch = sample(*args, **kwargs)
+        seen.append(minibatch)
+        return minibatch
+
+    replay_buffer.sample = recording_sample
+    with torch.no_grad():  # GAE under the initial critic: what the first epoch trains on
+        first_advantage = advantage(batch.clone())["advantage"]
+    before = [p.detach().clone() for p in loss.parameters()]
+    out = example["update"](loss, advantage, optimizer, replay_buffer, batch, epochs=2, critic_coef=0.5,
+                            max_grad_norm=0.5)
+    assert changed(before, loss)
+    assert 0 < out["gate_mean"] < 1
+    assert {"loss_actor", "loss_value", "gate_kept_fraction", "entropy"} <= set(out.keys())
+    assert len(seen) == 8  # 2 epochs of 128 / 32 minibatches
+
+    def pooled(epoch, key):
+        return torch.cat([minibatch[key] for minibatch in epoch]).flatten().sort().values
+
+    for epoch, epoch_advantage in ((seen[:4], first_advantage), (seen[4:], batch["advantage"])):
+        # Each epoch's minibatches are one shuffled pass over the whole rollout ...
+        assert torch.equal(pooled(epoch, "observation"), batch["observation"].flatten().sort().values)
+        # ... with the advantages of that epoch's GAE.
+        assert torch.allclose(pooled(epoch, "advantage"), epoch_advantage.flatten().sort().values)
+    # GAE ran again before the second epoch, under the critic the first epoch had moved.
+    assert not torch.allclose(first_advantage, batch["advantage"])
