@@ -8,13 +8,41 @@ import pytest
 from training import ROOT
 
 
+def assert_population_results(population, results):
+    assert set(results) == set(population.CONTESTS)
+    for name, contest in population.CONTESTS.items():
+        rows = results[name]["rows"]
+        assert [row["contest"] for row in rows] == [population.label(size) for size in contest["sizes"]]
+        assert rows[0]["speedup"] == 1.0 and rows[0]["call_ratio"] == 1.0
+        assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)
+        # Both population sizes make the same groups on 2 workers: the same members' steps.
+        assert rows[1]["env_steps"] == rows[2]["env_steps"] > 0
+        # A group of 4 or more steps its members side by side: far fewer calls than a worker's share of runs.
+        assert all(row["call_ratio"] > 1.5 for row in rows[1:])
+
+
 @pytest.mark.slow
-def test_throughput_benchmark_quick_run_writes_every_contest(tmp_path, monkeypatch):
+def test_population_and_throughput_benchmarks_quick_runs_write_every_contest(tmp_path, monkeypatch):
+    # One test for both scripts: throughput.py's population rows are population.py's DQN contest,
+    # which (same budget, same rounds) is run once here and handed to both.
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import population
     import throughput
+
+    run_contest, contests_run = population.run_contest, {}
+
+    def run_contest_once(name, episodes=None, repeats=1):
+        if (name, episodes, repeats) not in contests_run:
+            contests_run[name, episodes, repeats] = run_contest(name, episodes, repeats)
+        return contests_run[name, episodes, repeats]
+
+    monkeypatch.setattr(population, "run_contest", run_contest_once)
+    population.main(["--episodes", "2", "--out", str(tmp_path / "population.json")])
+    assert_population_results(population, json.loads((tmp_path / "population.json").read_text()))
 
     out = tmp_path / "results.json"
     throughput.main(["--quick", "--repeats", "2", "--sweep-repeats", "1", "--population-contests", "dqn", "--out", str(out)])
+    assert set(contests_run) == {("pg", 2, 1), ("dqn", throughput.QUICK["population_episodes"], 1)}
     results = json.loads(out.read_text())
     titles = [title for title, *_ in throughput.CONTESTS]
     assert [c["contest"] for c in results["contests"]][: len(titles)] == titles
@@ -28,35 +56,18 @@ def test_throughput_benchmark_quick_run_writes_every_contest(tmp_path, monkeypat
 
 
 def test_throughput_benchmark_runs_only_the_contests_asked_for(tmp_path, monkeypatch):
+    # An in-process contest (the quick run above runs the whole-process ones).
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
     import throughput
 
-    out = tmp_path / "results.json"
-    throughput.main(["--quick", "--repeats", "2", "--contests", "process_dqn", "--out", str(out)])
+    out, contest = tmp_path / "results.json", "pipeline_pg16"
+    throughput.main(["--quick", "--repeats", "2", "--contests", contest, "--out", str(out)])
     results = json.loads(out.read_text())
-    assert [c["contest"] for c in results["contests"]] == [t for t, ours, *_ in throughput.CONTESTS if ours == "process_dqn"]
-    assert set(results["samples"]) == {"process_dqn", "process_plain_dqn"} and results["populations"] == {}
+    asked = [(title, ours, base) for title, ours, base, _ in throughput.CONTESTS if ours == contest]
+    assert [c["contest"] for c in results["contests"]] == [title for title, *_ in asked]
+    assert set(results["samples"]) == {name for _, ours, base in asked for name in (ours, base)}
+    assert results["populations"] == {}
     assert all(len(values) == 2 for values in results["samples"].values())
-
-
-@pytest.mark.slow
-def test_population_benchmark_quick_run_times_every_contender(tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    import population
-
-    out = tmp_path / "population.json"
-    population.main(["--episodes", "2", "--out", str(out)])
-    results = json.loads(out.read_text())
-    assert set(results) == set(population.CONTESTS)
-    for name, contest in population.CONTESTS.items():
-        rows = results[name]["rows"]
-        assert [row["contest"] for row in rows] == [population.label(size) for size in contest["sizes"]]
-        assert rows[0]["speedup"] == 1.0 and rows[0]["call_ratio"] == 1.0
-        assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)
-        # Both population sizes make the same groups on 2 workers: the same members' steps.
-        assert rows[1]["env_steps"] == rows[2]["env_steps"] > 0
-        # A group of 4 or more steps its members side by side: far fewer calls than a worker's share of runs.
-        assert all(row["call_ratio"] > 1.5 for row in rows[1:])
 
 
 def test_population_benchmark_counts_the_busiest_processs_env_step_calls(tmp_path, monkeypatch):
@@ -90,6 +101,7 @@ def test_cartpole_slots_benchmark_times_each_way_for_each_size(monkeypatch, caps
     assert all(float(cell) > 0 for row in rows for cell in row.strip("| ").split("|")[1:])
 
 
+@pytest.mark.slow  # a process of its own
 def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
     # In its own process: the script wraps library functions for good.
     import subprocess
@@ -105,6 +117,7 @@ def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
         assert label in dqn
 
 
+@pytest.mark.slow  # a process of its own
 def test_profile_steps_times_a_population_group_and_its_first_member_alone():
     import subprocess
     import sys
@@ -123,6 +136,7 @@ def test_profile_steps_times_a_population_group_and_its_first_member_alone():
     assert steps / 8 <= calls <= steps
 
 
+@pytest.mark.slow  # three whole processes
 def test_startup_benchmark_times_each_command(monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
     import startup

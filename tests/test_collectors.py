@@ -148,6 +148,17 @@ def test_a_smaller_first_batch_still_seeds_every_environment():
     assert torch.equal(runs[0]["observation"], runs[1]["observation"])
 
 
+def test_both_episode_paths_run_train_py_s_policy_gradient_loop(tmp_path):
+    from training import metrics
+
+    for collector in ("fast", "torchrl"):
+        result = train_in_process(tmp_path / collector, "collector=" + collector, "episodes=4", "episodes_per_batch=2")
+        rows = metrics(tmp_path / collector)
+        assert [int(r["episode"]) for r in rows] == [1, 2, 3, 4] and result["env_steps"] == sum(int(r["length"]) for r in rows)
+        assert all(np.isfinite([float(r["loss_actor"]), float(r["loss_value"])]).all() and 0 < float(r["gate_mean"]) < 1 for r in rows)
+
+
+@pytest.mark.slow  # 2 x 150 episodes: the TorchRL path steps a GymEnv through its Collector
 def test_both_episode_paths_feed_the_loss_and_train(tmp_path):
     for collector in ("fast", "torchrl"):
         train_in_process(tmp_path / collector, "collector=" + collector, "episodes=150")

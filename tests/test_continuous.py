@@ -144,7 +144,8 @@ def train_members(tmp_path, name, seeds, *overrides):
 
 @pytest.mark.parametrize("method", ["dpg", "ppo"])
 def test_a_continuous_member_does_not_depend_on_its_neighbours(tmp_path, method):
-    budget = ["env=pendulum", f"method={method}", "env_steps=4096", "method.epochs=2"] if method == "ppo" else [
+    # PPO: two 1,024-step rollouts (the second after an update), cut mid-episode; two epochs each.
+    budget = ["env=pendulum", "method=ppo", "env_steps=2048", "method.rollout_steps=1024", "method.epochs=2"] if method == "ppo" else [
         "env=pendulum", "method=dpg", "episodes=12"]
     alone = train_members(tmp_path, "alone", [1], *budget)[0]
     among = train_members(tmp_path, "crowd", [0, 2, 1], *budget)[-1]

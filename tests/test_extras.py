@@ -7,7 +7,7 @@ import yaml
 from torchrl_delight.study.app import OBJECTIVE
 from torchrl_delight.study.cli import check_command_line
 from torchrl_delight.study.config import ConfigError
-from training import CONFIG_DIR, summary, train_command
+from training import CONFIG_DIR, refused_in_process, summary, train_command
 
 MISSING = [
     (["logger=tensorboard"], "tensorboard", 'logger=tensorboard needs the tensorboard extra, which is not installed: pip install -e ".[tensorboard]"'),
@@ -21,7 +21,20 @@ MISSING = [
 
 
 @pytest.mark.parametrize("argv, module, message", MISSING)
-def test_a_missing_extra_is_one_line_with_the_install_command_and_nothing_is_written(tmp_path, argv, module, message):
+def test_a_missing_extra_is_one_line_with_the_install_command_and_nothing_is_written(tmp_path, monkeypatch, argv, module, message):
+    # train.py's refusal, run in this process with ``module`` made unimportable, from tmp_path.
+    run_dir = tmp_path / "run"
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setitem(__import__("sys").modules, module, None)  # a None entry: `import module` fails, find_spec finds none
+    code, stdout, stderr = refused_in_process(*argv, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={run_dir}", "episodes=3")
+    assert code == 2, stderr
+    assert stderr.strip() == f"error: {message}"
+    assert stdout == "" and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv, module, message", [MISSING[0], MISSING[1]])
+def test_train_py_names_a_missing_extra_in_one_line_on_stderr_and_writes_nothing(tmp_path, argv, module, message):
     run_dir = tmp_path / "run"
     result = train_command(*argv, f"hydra.run.dir={run_dir}", f"hydra.sweep.dir={run_dir}", "episodes=3", cwd=tmp_path, missing=[module])
     assert result.returncode == 2, result.stderr
@@ -37,13 +50,14 @@ def test_the_per_run_check_also_refuses_tensorboard_when_it_is_missing(monkeypat
 
 def test_the_up_front_check_tries_an_intervals_bounds_and_every_choice():
     # 2 bounds x 3 seeds; each combination composed and validated.
-    assert check_command_line(["-m", "eta=interval(0.1,10)", "seed=0,1,2"], CONFIG_DIR) == 6
+    assert check_command_line(["-m", "hydra/sweeper=optuna", "eta=interval(0.1,10)", "seed=0,1,2"], CONFIG_DIR) == 6
     with pytest.raises(ConfigError, match="eta=0 is not allowed: must be a finite positive number"):
         check_command_line(["-m", "hydra/sweeper=optuna", "eta=interval(0,10)"], CONFIG_DIR)
     with pytest.raises(ConfigError, match="env.hidden=-1 is not allowed"):
         check_command_line(["-m", "hydra/sweeper=optuna", "eta=interval(0.1,10)", "env.hidden=choice(64,-1)"], CONFIG_DIR)
 
 
+@pytest.mark.slow
 def test_a_three_trial_optuna_sweep_over_eta_runs_and_reports_the_best_eta(tmp_path):
     sweep_dir = tmp_path / "sweep"
     result = train_command(

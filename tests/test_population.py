@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.cli import check_command_line
@@ -139,12 +140,13 @@ DQN_SHORT = ["method=delight_dqn", "method.learning_starts=100", "method.target_
 
 
 def test_a_dqn_member_does_not_depend_on_its_neighbours(tmp_path):
-    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=30", *DQN_SHORT)[0]
+    # 15 episodes: learning starts after about 5 (100 env steps), the target is copied every 3.
+    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=15", *DQN_SHORT)[0]
     crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in (0, 2, 3, 4, 5, 6, 7)] + [(1, 1.0)],
-                          "episodes=30", *DQN_SHORT)
+                          "episodes=15", *DQN_SHORT)
     rows_alone, rows_among = metrics(alone), metrics(crowd[-1])
     assert [r["length"] for r in rows_alone] == [r["length"] for r in rows_among]
-    assert int(rows_alone[-1]["updates"]) > 0
+    assert int(rows_alone[-1]["updates"]) > 0 and sum(int(r["updates"]) > 0 for r in rows_alone) >= 5
     for a, b in zip(rows_alone, rows_among):
         for key in ("loss", "gate_mean", "td_error_abs_mean", "epsilon"):
             assert float(a[key] or "nan") == pytest.approx(float(b[key] or "nan"), rel=1e-4, abs=1e-6, nan_ok=True), key
@@ -177,6 +179,7 @@ def test_a_population_continued_from_its_checkpoints_gives_the_uninterrupted_met
         torch.load(b / "checkpoint.pt", weights_only=True)
 
 
+@pytest.mark.slow
 def test_a_population_sweep_writes_each_run_where_its_solo_job_would(tmp_path):
     args = ["-m", "seed=0,1", "eta=0.3,3", "episodes=6", "progress=false", f"hydra.sweep.dir={tmp_path}"]
     result = train_command(*args, "population.size=3", check=True)
@@ -189,15 +192,16 @@ def test_a_population_sweep_writes_each_run_where_its_solo_job_would(tmp_path):
 
 
 def test_a_refused_member_does_not_stop_its_group(tmp_path):
+    # What a population sweep's group job does (train.py -m seed=0,1,2 population.size=3): the
+    # group's members trained together, a refused one reported after the others have trained.
     existing = tmp_path / "seed1"
     train_in_process(existing, "seed=1", "episodes=3")
-    result = train_command(
-        "-m", "seed=0,1,2", "episodes=5", "progress=false", "population.size=3", f"hydra.sweep.dir={tmp_path}",
-        "hydra.sweep.subdir=seed${seed}",
-    )
-    assert result.returncode != 0 and "already holds a run" in result.stderr
+    before = (existing / "metrics.csv").read_bytes()
+    cfgs = [compose_config([f"seed={seed}", "episodes=5"]) for seed in (0, 1, 2)]
+    with pytest.raises(ConfigError, match=f"{existing} already holds a run"):
+        run_population(cfgs, [tmp_path / f"seed{seed}" for seed in (0, 1, 2)])
     assert summary(tmp_path / "seed0")["episodes"] == summary(tmp_path / "seed2")["episodes"] == 5
-    assert summary(existing)["episodes"] == 3
+    assert summary(existing)["episodes"] == 3 and (existing / "metrics.csv").read_bytes() == before
 
 
 def test_groups_are_planned_by_key_and_size_the_costliest_first():
@@ -244,6 +248,24 @@ def test_a_sweep_spreads_its_groups_over_the_joblib_workers():
     assert launcher_workers(OmegaConf.create({"_target_": "hydra._internal.core_plugins.basic_launcher.BasicLauncher"})) == 1
 
 
+def test_runs_that_cannot_share_a_process_are_keyed_apart_and_each_group_trains(tmp_path):
+    from torchrl_delight.study.population import group_key, plan_groups
+
+    jobs = []
+    for method in ("dpg", "reinforce", "dqn"):
+        for seed in (0, 1):
+            cfg = compose_config([f"method={method}", f"seed={seed}", "episodes=3"])
+            jobs.append({"name": f"{method}{seed}", "key": group_key(cfg), "config": OmegaConf.to_container(cfg), "cfg": cfg})
+    groups = plan_groups(jobs, size=4)
+    # Gated and ungated PG together, DQN apart (the costliest, a gradient step per env step, first).
+    assert [sorted(j["name"] for j in group) for group in groups] == [["dqn0", "dqn1"], ["dpg0", "dpg1", "reinforce0", "reinforce1"]]
+    for group in groups:  # each group is one population, as its job trains it
+        summaries = run_population([j["cfg"] for j in group], [tmp_path / j["name"] for j in group])
+        assert [s["method"] for s in summaries] == [j["config"]["method"]["name"] for j in group]
+        assert all(s["episodes"] == 3 for s in summaries)
+
+
+@pytest.mark.slow
 def test_runs_that_cannot_share_a_process_go_to_different_groups(tmp_path):
     result = train_command(
         "-m", "method=dpg,reinforce,dqn", "seed=0,1", "episodes=3", "progress=false", "population.size=4",

@@ -41,9 +41,7 @@ def fake_run(root, env, method, seed, final, eta=1.0, normalize=False, shaping="
     return run_dir
 
 
-@pytest.fixture
-def synthetic(tmp_path):
-    root = tmp_path / "runs"
+def synthetic_runs(root):
     for seed, (gated, vanilla) in enumerate([(400, 100), (410, 110), (420, 120), (430, 130), (440, 140)]):
         fake_run(root, "cartpole", "dpg", seed, gated)
         fake_run(root, "cartpole", "reinforce", seed, vanilla)
@@ -54,6 +52,18 @@ def synthetic(tmp_path):
         fake_run(root, "mountaincar", "delight_dqn", seed, gated, shaping="speed_height_goal")
         fake_run(root, "mountaincar", "dqn", seed, vanilla, shaping="speed_height_goal")
     return root
+
+
+@pytest.fixture
+def synthetic(tmp_path):
+    return synthetic_runs(tmp_path / "runs")
+
+
+@pytest.fixture(scope="module")
+def synthetic_report(tmp_path_factory):
+    """The report of the synthetic runs (read, not changed, by the tests that take it)."""
+    root = tmp_path_factory.mktemp("synthetic")
+    return report([synthetic_runs(root / "runs")], root / "out"), root / "out"
 
 
 def test_bootstrap_ci_properties():
@@ -67,8 +77,8 @@ def test_bootstrap_ci_properties():
     assert bootstrap_ci([1.0, 5.0])[1:] == (1.0, 5.0) or 1.0 <= bootstrap_ci([1.0, 5.0])[1] < bootstrap_ci([1.0, 5.0])[2] <= 5.0
 
 
-def test_table_means_counts_and_winners(synthetic, tmp_path):
-    result = report([synthetic], tmp_path / "out")
+def test_table_means_counts_and_winners(synthetic_report):
+    result, out = synthetic_report
     rows = {row["task"]: row for row in result["rows"]}
     cartpole = rows["CartPole"]
     assert cartpole["gated"].mean == pytest.approx(420) and cartpole["gated"].n == 5
@@ -79,15 +89,15 @@ def test_table_means_counts_and_winners(synthetic, tmp_path):
     mountaincar = rows["MountainCar (DQN, speed_height_goal)"]
     assert mountaincar["winner"] == "Vanilla"  # shorter episodes are better
     assert mountaincar["study"] == (102.3, 108.8)
-    table = (tmp_path / "out" / "table.md").read_text()
+    table = (out / "table.md").read_text()
     assert "| CartPole | Mean50 ep. length (higher is better) | 420.0 ±" in table and "(n=5)" in table
     assert "479 / 490" in table and "| DPG |" in table
 
 
-def test_figures_are_written(synthetic, tmp_path):
-    report([synthetic], tmp_path / "out")
+def test_figures_are_written(synthetic_report):
+    _, out = synthetic_report
     for name in ("curves_cartpole.png", "curves_acrobot.png", "curves_mountaincar.png", "gate_diagnostics.png"):
-        data = (tmp_path / "out" / name).read_bytes()
+        data = (out / name).read_bytes()
         assert data.startswith(PNG) and len(data) > 5000, name
 
 
@@ -208,26 +218,28 @@ def test_tiny_preset_sweep_then_report(tmp_path):
     assert (tmp_path / "out" / "curves_cartpole.png").read_bytes().startswith(PNG)
 
 
-def test_interrupted_sweep_completes_on_rerun_without_redoing_finished_runs(tmp_path):
+def test_interrupted_sweep_completes_on_rerun_without_redoing_finished_runs(tmp_path, capsys):
+    # The rerun of `train.py -m seed=0,1,2 episodes=20 checkpoint_every=10 resume=auto`: its three jobs, in
+    # the directories the sweep names them (resume and checkpoint_every are not part of the name).
     sweep = tmp_path / "sweep"
-    args = ["-m", "seed=0,1,2", "episodes=40", "checkpoint_every=20", "resume=auto", f"hydra.sweep.dir={sweep}"]
-    finished = train_in_process(sweep / "episodes=40,seed=0", "seed=0", "episodes=40")
-    finished_bytes = (sweep / "episodes=40,seed=0" / "metrics.csv").read_bytes()
-    # seed=1 was interrupted right after its checkpoint at episode 20
-    interrupted = sweep / "episodes=40,seed=1"
-    train_in_process(interrupted, "seed=1", "episodes=20", "checkpoint_every=20")
+    finished = train_in_process(sweep / "episodes=20,seed=0", "seed=0", "episodes=20")
+    finished_bytes = (sweep / "episodes=20,seed=0" / "metrics.csv").read_bytes()
+    # seed=1 was interrupted right after its checkpoint at episode 10
+    interrupted = sweep / "episodes=20,seed=1"
+    train_in_process(interrupted, "seed=1", "episodes=10", "checkpoint_every=10")
     (interrupted / "summary.json").unlink()
-    result = train_command(*args)
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert "already finished" in result.stdout
-    assert (sweep / "episodes=40,seed=0" / "metrics.csv").read_bytes() == finished_bytes
-    assert summary(sweep / "episodes=40,seed=0")["wall_seconds"] == finished["wall_seconds"]
-    assert [int(r["episode"]) for r in metrics(interrupted)] == list(range(1, 41))
+    capsys.readouterr()
+    for seed in (0, 1, 2):
+        train_in_process(sweep / f"episodes=20,seed={seed}", f"seed={seed}", "episodes=20", "checkpoint_every=10", "resume=auto")
+    assert capsys.readouterr().out.count("already finished") == 1
+    assert (sweep / "episodes=20,seed=0" / "metrics.csv").read_bytes() == finished_bytes
+    assert summary(sweep / "episodes=20,seed=0")["wall_seconds"] == finished["wall_seconds"]
+    assert [int(r["episode"]) for r in metrics(interrupted)] == list(range(1, 21))
     reference = tmp_path / "reference"
-    train_in_process(reference, "seed=1", "episodes=40")
+    train_in_process(reference, "seed=1", "episodes=20")
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_seconds"} for r in rows]  # noqa: E731
     assert strip(metrics(interrupted)) == strip(metrics(reference))
-    assert summary(sweep / "episodes=40,seed=2")["episodes"] == 40
+    assert summary(sweep / "episodes=20,seed=2")["episodes"] == 20
 
 
 @pytest.mark.slow

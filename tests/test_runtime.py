@@ -14,6 +14,7 @@ def run_fresh(code: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=ROOT, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow  # a fresh interpreter that imports torch._dynamo and compiles
 def test_the_trainers_import_without_torch_dynamo_and_torch_compile_works_after():
     result = run_fresh("""
         import sys, types
@@ -38,6 +39,7 @@ def test_the_trainers_import_without_torch_dynamo_and_torch_compile_works_after(
     assert result.stdout.strip() == "ok"
 
 
+@pytest.mark.slow  # a fresh interpreter that imports torch._dynamo
 def test_inside_the_block_the_stand_in_passes_functions_through_and_reads_the_rest_from_the_real_module():
     result = run_fresh("""
         import sys
@@ -81,12 +83,14 @@ def test_the_block_does_nothing_where_torch_dynamo_is_already_imported():
     assert sys.modules["torch._dynamo"] is real
 
 
-@pytest.mark.parametrize("method", ["delight_dqn", "dpg"])
-def test_a_training_run_never_imports_torch_dynamo(tmp_path, method, monkeypatch):
+@pytest.mark.slow  # python train.py, with every import timed
+def test_a_training_run_never_imports_torch_dynamo(tmp_path, monkeypatch):
+    # One process trains a DQN run, then a policy-gradient one (a sweep of two jobs): neither imports it.
     monkeypatch.setenv("PYTHONPROFILEIMPORTTIME", "1")  # python -X importtime: every import's time on stderr
-    result = train_command(f"method={method}", "episodes=3", "progress=false", f"hydra.run.dir={tmp_path}", timeout=300)
+    result = train_command("-m", "method=delight_dqn,dpg", "episodes=3", "progress=false", f"hydra.sweep.dir={tmp_path}",
+                           "hydra.sweep.subdir=${method.name}", timeout=300)
     assert result.returncode == 0, result.stderr
-    assert (tmp_path / "summary.json").exists()
+    assert (tmp_path / "delight_dqn" / "summary.json").exists() and (tmp_path / "dpg" / "summary.json").exists()
     imported = {line.rsplit("|", 1)[-1].strip() for line in result.stderr.splitlines() if line.startswith("import time:")}
     assert {"tensordict", "torchrl"} <= imported
     assert "torch._dynamo" not in imported

@@ -1,25 +1,49 @@
 """Helpers that run train.py in-process (fast) or as a command (what users type)."""
 
+import contextlib
+import copy
 import csv
+import io
 import json
 import os
+import runpy
 import subprocess
 import sys
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import OmegaConf
 
 from torchrl_delight.study.app import run
+from torchrl_delight.study.cli import _structure_and_values
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "conf"
 
 
+_COMPOSED = {}  # a config structure's composed config (this process's tests compose a few dozen)
+
+
 def compose_config(overrides):
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return compose(config_name="config", overrides=["progress=false", *overrides])
+    """The config ``python train.py *overrides progress=false`` trains (without its hydra node).
+
+    Hydra composes each config structure once (about 0.1-0.5 s a compose); a job that differs
+    in plain values only (``seed=3``, ``eta=0.1``, ``method.learning_starts=32``) gets them set
+    on a copy, as train.py's up-front check does (``torchrl_delight.study.cli.job_configs``,
+    which a test checks against Hydra's own composes).
+    """
+    overrides = ["progress=false", *overrides]
+    structure, values = _structure_and_values(OverridesParser.create().parse_overrides(overrides), CONFIG_DIR)
+    if structure not in _COMPOSED:
+        GlobalHydra.instance().clear()
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            _COMPOSED[structure] = compose(config_name="config", overrides=overrides)
+    cfg = copy.deepcopy(_COMPOSED[structure])
+    for key, value in values:
+        OmegaConf.update(cfg, key, value, merge=False)
+    return cfg
 
 
 def train_in_process(run_dir, *overrides):
@@ -41,6 +65,28 @@ def train_command(*args, cwd=ROOT, check=False, timeout=600, missing=(), **kwarg
         )
         command = [sys.executable, "-c", code, ",".join(missing), *command[1:]]
     return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, check=check, timeout=timeout, **kwargs)
+
+
+def refused_in_process(*args):
+    """``python train.py *args`` run as ``__main__`` in this process, for a command line that train.py
+    refuses before Hydra starts: returns ``(exit code, stdout, stderr)``.
+
+    The up-front check and its one-line ``error: ...`` exit are train.py's own code, so this is
+    what the command prints, without a Python start-up. A command line that is not refused
+    would go on to train here: meant for refusals only.
+    """
+    stdout, stderr = io.StringIO(), io.StringIO()
+    argv = sys.argv
+    sys.argv = [str(ROOT / "train.py"), *args]
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            runpy.run_path(str(ROOT / "train.py"), run_name="__main__")
+        code = 0
+    except SystemExit as exit:
+        code = exit.code
+    finally:
+        sys.argv = argv
+    return code, stdout.getvalue(), stderr.getvalue()
 
 
 def metrics(run_dir):
