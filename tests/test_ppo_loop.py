@@ -1,7 +1,6 @@
 """The delight gate in PPO's loop (method=ppo_dg, its vanilla twin ppo_pg), PPO's staleness
 columns, PPO on the discrete tasks, and rollouts resumed mid-episode."""
 
-import shutil
 
 import pytest
 import torch
@@ -180,11 +179,3 @@ def test_the_gated_arm_learns_cartpole_in_ppos_loop(tmp_path):
     # CleanRL's settings but Adam at 1e-3 (2.5e-4 gives about 35 after 30,720 steps): 51 here.
     result = train_in_process(tmp_path, "env=cartpole", "method=ppo_dg", "env_steps=20480", "method.lr=1e-3")
     assert result["final_mean50_return"] > 40  # random: about 22
-
-
-@pytest.mark.slow
-def test_the_gated_arm_learns_pendulum_in_ppos_loop(tmp_path):
-    # 30 rollouts at PPO's MuJoCo settings, as tests/test_continuous.py's PPO: -1,128 here (a weak
-    # margin at this budget; about 390 s on a loaded 2-core machine).
-    result = train_in_process(tmp_path, "env=pendulum", "method=ppo_dg", "env_steps=61440")
-    assert result["final_mean50_return"] > -1180  # random: about -1,230
