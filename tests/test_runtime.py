@@ -61,6 +61,7 @@ def test_inside_the_block_the_stand_in_passes_functions_through_and_reads_the_re
     assert result.stdout.strip() == "ok"
 
 
+@pytest.mark.slow  # a fresh interpreter that imports torch
 def test_a_submodule_import_inside_the_block_is_refused_in_one_line():
     result = run_fresh("""
         from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo

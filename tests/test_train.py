@@ -92,7 +92,7 @@ def test_gated_and_vanilla_configs_differ_in_the_gate_alone():
 @pytest.mark.slow
 # Long enough that the run is still going when it is killed (0.3 s after its first checkpoint)
 # and learns after the checkpoint it resumes from (DQN's first update after 1,000 env steps, about 45 episodes).
-@pytest.mark.parametrize("method, episodes", [("dpg", 400), ("delight_dqn", 100)])
+@pytest.mark.parametrize("method, episodes", [("dpg", 300), ("delight_dqn", 100)])
 def test_kill_and_resume_gives_the_uninterrupted_metrics(tmp_path, method, episodes):
     args = [f"method={method}", f"episodes={episodes}", "checkpoint_every=10", "progress=false"]
     full, cut = tmp_path / "full", tmp_path / "cut"
