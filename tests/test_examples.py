@@ -40,6 +40,7 @@ def final_mean(lines: list[str]) -> float:
     return float(match.group(2))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", list(TINY_RUNS))
 def test_example_runs_as_a_script_and_reports_a_finite_mean_return(script):
     result = subprocess.run(

@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from training import ROOT
 
 # Every module of the package outside torchrl_delight.study, imported with the study
@@ -26,6 +28,7 @@ print(sorted(m for m in sys.modules if m.startswith("torchrl_delight.study")))
 """
 
 
+@pytest.mark.slow
 def test_the_library_imports_nothing_from_the_application():
     result = subprocess.run([sys.executable, "-c", CODE], cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr

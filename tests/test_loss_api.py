@@ -155,6 +155,7 @@ def _update(loss, batch):
     return out.detach()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", PAIRS)
 def test_compiled_update_gives_eager_losses_and_gradients(kind):
     torch._dynamo.reset()
