@@ -128,14 +128,7 @@ class EstimatorTD0(StudyDQNLoss):
 
 def public_tensordict(flat: dict, batch_size) -> TensorDict:
     """``replay.nested_tensordict`` built by TensorDict's public (checked) constructor."""
-    shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
-    nested: dict = {}
-    for key, tensor in flat.items():
-        node = nested
-        for part in key[:-1]:
-            node = node.setdefault(part, {})
-        node[key[-1]] = tensor
-    return TensorDict(nested, batch_size=shape)
+    return TensorDict(replay.nested_dict(flat), batch_size=replay.batch_shape(batch_size))
 
 
 def population_step(members: int, loss_class=StudyDQNLoss, optimizer_class=MemberAdam, sample=None):

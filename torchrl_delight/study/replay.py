@@ -26,14 +26,22 @@ def nested_tensordict(flat: dict[tuple, torch.Tensor], batch_size: int | tuple[i
     benchmarks/dqn_update.py --rows replay``, medians of 9-15 alternated rounds).
     ``tests/test_collectors.py`` checks the batches it builds against TorchRL's own.
     """
-    shape = torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
+    return _build(nested_dict(flat), batch_shape(batch_size))
+
+
+def batch_shape(batch_size: int | tuple[int, ...]) -> torch.Size:
+    return torch.Size([batch_size] if isinstance(batch_size, int) else batch_size)
+
+
+def nested_dict(flat: dict[tuple, torch.Tensor]) -> dict:
+    """``{("next", "reward"): t}`` as ``{"next": {"reward": t}}``."""
     nested: dict = {}
     for key, tensor in flat.items():
         node = nested
         for part in key[:-1]:
             node = node.setdefault(part, {})
         node[key[-1]] = tensor
-    return _build(nested, shape)
+    return nested
 
 
 def _build(nested: dict, shape: torch.Size) -> TensorDict:
