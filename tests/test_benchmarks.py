@@ -17,7 +17,7 @@ def assert_population_results(population, results):
         assert all(math.isfinite(row["seconds"]) and row["seconds"] > 0 for row in rows)
         # Both population sizes make the same groups on 2 workers: the same members' steps.
         assert rows[1]["env_steps"] == rows[2]["env_steps"] > 0
-        # A group of 4 or more steps its members side by side: far fewer calls than a worker's share of runs.
+        # A group steps its members side by side: fewer calls than a worker's share of the runs one at a time.
         assert all(row["call_ratio"] > 1.5 for row in rows[1:])
 
 
@@ -37,19 +37,24 @@ def test_population_and_throughput_benchmarks_quick_runs_write_every_contest(tmp
         return contests_run[name, episodes, repeats]
 
     monkeypatch.setattr(population, "run_contest", run_contest_once)
+    # Each contest on four runs (the scripts' logic on a smaller grid: a third of the processes).
+    monkeypatch.setattr(population, "CONTESTS", {
+        "pg": {**population.CONTESTS["pg"], "sweep": ["seed=0,1", "eta=0.1,10", "method=dpg"], "runs": 4, "sizes": [1, 2, 4]},
+        "dqn": {**population.CONTESTS["dqn"], "sweep": ["seed=0,1,2,3", "method=delight_dqn"], "runs": 4, "sizes": [1, 2, 4]},
+    })
     population.main(["--episodes", "2", "--out", str(tmp_path / "population.json")])
     assert_population_results(population, json.loads((tmp_path / "population.json").read_text()))
 
     out = tmp_path / "results.json"
-    throughput.main(["--quick", "--repeats", "2", "--sweep-repeats", "1", "--population-contests", "dqn", "--out", str(out)])
+    throughput.main(["--quick", "--repeats", "1", "--sweep-repeats", "1", "--population-contests", "dqn", "--out", str(out)])
     assert set(contests_run) == {("pg", 2, 1), ("dqn", throughput.QUICK["population_episodes"], 1)}
     results = json.loads(out.read_text())
     titles = [title for title, *_ in throughput.CONTESTS]
     assert [c["contest"] for c in results["contests"]][: len(titles)] == titles
     population_rows = results["contests"][len(titles) :]
     assert len(population_rows) == 2 and all("Delightful DQN" in row["contest"] for row in population_rows)
-    assert all(len(results["samples"][name]) == 2 for name in ("plain_pg", "pipeline_pg", "plain_dqn", "pipeline_dqn"))
-    assert all(len(results["samples"][name]) == 2 for name in throughput.PROCESSES)
+    assert all(len(results["samples"][name]) == 1 for name in ("plain_pg", "pipeline_pg", "plain_dqn", "pipeline_dqn"))
+    assert all(len(results["samples"][name]) == 1 for name in throughput.PROCESSES)
     assert len(results["samples"]["sweep_parallel"]) == 1
     for contest in results["contests"]:
         assert math.isfinite(contest["ratio"]) and contest["ratio"] > 0

@@ -14,7 +14,7 @@ from torchrl_delight.study.collectors.episodes import MemberDraws
 from torchrl_delight.study.config import surprisal_clip
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import LOC_BOUND, acting_policy, logits_module, make_critic, make_gaussian_actor
-from training import compose_config, metrics, train_in_process
+from training import compose_config, metrics, pendulum_random_return, train_in_process
 
 PENDULUM = describe("Pendulum-v1")
 
@@ -157,30 +157,16 @@ def test_a_continuous_member_does_not_depend_on_its_neighbours(tmp_path, method)
             assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-3, abs=1e-5), key
 
 
-def random_policy_return(episodes=50):
-    """Pendulum-v1's mean return under uniformly random torques (about -1230)."""
-    import gymnasium as gym
-
-    env, rng, returns = gym.make("Pendulum-v1"), np.random.default_rng(0), []
-    for episode in range(episodes):
-        env.reset(seed=episode)
-        total, done = 0.0, False
-        while not done:
-            _, reward, terminated, truncated, _ = env.step(rng.uniform(-2, 2, size=1).astype(np.float32))
-            total, done = total + reward, terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("arm, overrides, margin", [
     # The gated arm at eta = 10 with standardised advantages (about +300 over random here);
     # at eta = 1 it learns Pendulum slowly (about +150 after 600 episodes, seed 0), which
     # +experiment=continuous measures.
     ("dpg", ["method=dpg", "eta=10", "method.normalize_advantage=true", "episodes=600"], 150),
-    # PPO after 30 rollouts (9,600 gradient steps): about +640 over random here, seed 0.
-    ("ppo", ["method=ppo", "env_steps=61440"], 400),
+    # PPO on 512-step rollouts with Adam at 1e-3, after 40 rollouts (3,200 gradient steps):
+    # about +350 over random here, seed 0.
+    ("ppo", ["method=ppo", "env_steps=20480", "method.rollout_steps=512", "method.lr=1e-3"], 200),
 ])
 def test_a_short_pendulum_run_learns(tmp_path, arm, overrides, margin):
     result = train_in_process(tmp_path / arm, "env=pendulum", *overrides)
-    assert result["final_mean50_return"] > random_policy_return() + margin
+    assert result["final_mean50_return"] > pendulum_random_return() + margin

@@ -4,7 +4,9 @@ columns, PPO on the discrete tasks, and rollouts resumed mid-episode."""
 
 import pytest
 import torch
-from training import compose_config, metrics, summary, train_in_process, without_wall_time
+from training import (
+    compose_config, metrics, pendulum_random_return, summary, train_in_process, without_wall_time,
+)
 
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.envs import describe
@@ -179,3 +181,14 @@ def test_the_gated_arm_learns_cartpole_in_ppos_loop(tmp_path):
     # CleanRL's settings but Adam at 1e-3 (2.5e-4 gives about 35 after 30,720 steps): 51 here.
     result = train_in_process(tmp_path, "env=cartpole", "method=ppo_dg", "env_steps=20480", "method.lr=1e-3")
     assert result["final_mean50_return"] > 40  # random: about 22
+
+
+@pytest.mark.slow
+def test_the_gated_arm_learns_pendulum_in_ppos_loop(tmp_path):
+    # Short rollouts (256 steps), 2 epochs, Adam at 3e-3: about +210 over random after 61,440
+    # steps here, seed 0 (at PPO's 2,048-step rollouts and 10 epochs it needs several times that).
+    result = train_in_process(
+        tmp_path, "env=pendulum", "method=ppo_dg", "eta=1", "env_steps=61440",
+        "method.rollout_steps=256", "method.epochs=2", "method.lr=3e-3",
+    )
+    assert result["final_mean50_return"] > pendulum_random_return() + 100

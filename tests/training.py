@@ -100,3 +100,19 @@ def without_wall_time(rows):
 
 def summary(run_dir):
     return json.loads((Path(run_dir) / "summary.json").read_text())
+
+
+def pendulum_random_return(episodes=50):
+    """Pendulum-v1's mean return under uniformly random torques (about -1230)."""
+    import gymnasium as gym
+    import numpy as np
+
+    env, rng, returns = gym.make("Pendulum-v1"), np.random.default_rng(0), []
+    for episode in range(episodes):
+        env.reset(seed=episode)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(rng.uniform(-2, 2, size=1).astype(np.float32))
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))

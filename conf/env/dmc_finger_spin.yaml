@@ -11,3 +11,7 @@ hidden: 256
 lr_policy: 3.0e-4
 lr_value: 1.0e-3
 reward_shaping: none
+# PPO's loop (method=ppo, ppo_dg, ppo_pg; +experiment=ppo_loop): 500,000 steps, half the suite's
+# usual 1M, which the preset's cost on two cores forces (docs/results.md, "The gate in PPO's loop").
+ppo:
+  env_steps: 500000
