@@ -37,17 +37,17 @@ def test_population_and_throughput_benchmarks_quick_runs_write_every_contest(tmp
         return contests_run[name, episodes, repeats]
 
     monkeypatch.setattr(population, "run_contest", run_contest_once)
-    # Each contest on four runs (the scripts' logic on a smaller grid: a third of the processes).
+    # The DQN contest on four runs (the script's logic on a smaller grid; the PG contest's sweeps
+    # differ in their overrides only, and its lockstep counting is checked below without processes).
     monkeypatch.setattr(population, "CONTESTS", {
-        "pg": {**population.CONTESTS["pg"], "sweep": ["seed=0,1", "eta=0.1,10", "method=dpg"], "runs": 4, "sizes": [1, 2, 4]},
         "dqn": {**population.CONTESTS["dqn"], "sweep": ["seed=0,1,2,3", "method=delight_dqn"], "runs": 4, "sizes": [1, 2, 4]},
     })
-    population.main(["--episodes", "2", "--out", str(tmp_path / "population.json")])
+    population.main(["--contest", "dqn", "--episodes", "2", "--out", str(tmp_path / "population.json")])
     assert_population_results(population, json.loads((tmp_path / "population.json").read_text()))
 
     out = tmp_path / "results.json"
     throughput.main(["--quick", "--repeats", "1", "--sweep-repeats", "1", "--population-contests", "dqn", "--out", str(out)])
-    assert set(contests_run) == {("pg", 2, 1), ("dqn", throughput.QUICK["population_episodes"], 1)}
+    assert set(contests_run) == {("dqn", throughput.QUICK["population_episodes"], 1)}
     results = json.loads(out.read_text())
     titles = [title for title, *_ in throughput.CONTESTS]
     assert [c["contest"] for c in results["contests"]][: len(titles)] == titles
@@ -150,3 +150,16 @@ def test_startup_benchmark_times_each_command(monkeypatch, capsys):
     assert set(medians) == {"train.py, 1 DQN episode", "plain_dqn.py, 1 episode", "import torch"}
     assert all(value > 0 for value in medians.values())
     assert "| train.py, 1 DQN episode |" in capsys.readouterr().out
+
+
+def test_ppo_update_benchmark_times_both_arms_with_and_without_the_speed_paths(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import ppo_update
+
+    from torchrl_delight.study.trainers import losses, ppo
+
+    ppo_update.main(["--members", "1", "2", "--steps", "128", "--epochs", "1", "--rounds", "1"])
+    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines() if line.startswith("| ppo")]
+    assert [(arm.strip(), int(members)) for arm, members, *_ in rows] == [("ppo", 1), ("ppo", 2), ("ppo_dg", 1), ("ppo_dg", 2)]
+    assert all(float(share) > 0 for *_, share in rows)
+    assert ppo.estimate_gae is losses.estimate_gae  # put back after each timed update

@@ -4,6 +4,7 @@ columns, PPO on the discrete tasks, and rollouts resumed mid-episode."""
 
 import pytest
 import torch
+from torchrl.objectives.value.functional import generalized_advantage_estimate
 from training import (
     compose_config, metrics, pendulum_random_return, summary, train_in_process, without_wall_time,
 )
@@ -11,10 +12,10 @@ from training import (
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import make_critic, make_policy
-from torchrl_delight.study.trainers.losses import make_ppo_loss
+from torchrl_delight.study.trainers.losses import estimate_gae, gae_advantages, make_ppo_loss
 from torchrl_delight.study.trainers.optim import MemberAdam
 from torchrl_delight.study.trainers.ppo import (
-    MinibatchOrder, _gather, make_collector, make_ppo_pg_loss, standardize_as_ppo, update,
+    MinibatchOrder, _gather, log_ratio, make_collector, make_ppo_pg_loss, standardize_as_ppo, update,
 )
 
 SEEDS = [0, 1]
@@ -92,6 +93,44 @@ def test_the_arms_differ_from_ppo_in_the_actor_term_and_from_each_other_in_the_g
     for mine, theirs in zip(_grads(out["pg"]["loss_actor"], actor_params), _grads(out["ppo"]["loss_objective"], actor_params)):
         if theirs is not None:
             assert torch.allclose(mine, theirs, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("env", ["cartpole", "pendulum"])
+def test_the_loops_gae_is_torchrls_and_ppos_kept_log_ratio_is_a_second_actor_calls(env):
+    # 512 steps: CartPole's episodes end terminated within it, Pendulum's truncated (200 steps).
+    cfgs = _cfgs(env, "ppo", "method.rollout_steps=512")
+    first = cfgs[0]
+    task = describe(first.env.id)
+    actor = make_policy(task, first.env.hidden, SEEDS)
+    critic = make_critic(task["observation_size"], first.env.hidden, SEEDS)
+    loss = make_ppo_loss(cfgs, actor, critic)
+    collector = make_collector(cfgs, actor, task)
+    batch, _ = collector.collect()
+    collector.close()
+    assert batch.get(("next", "done")).any()
+    with torch.no_grad():
+        batch.set(loss.tensor_keys.sample_log_prob, actor.get_dist(batch.clone(False)).log_prob(batch.get("action")))
+    theirs = batch.clone()
+    with torch.no_grad():
+        loss.value_estimator(theirs)
+    mine = estimate_gae(loss.value_estimator, batch.clone())
+    for key in ("state_value", ("next", "state_value"), "advantage", "value_target"):
+        assert torch.allclose(mine.get(key), theirs.get(key), rtol=1e-5, atol=1e-5), key
+    # From the same values, TorchRL's recursion and the loop's give the same floats.
+    args = [theirs.get(k) for k in (("next", "reward"), "state_value", ("next", "state_value"), ("next", "done"), ("next", "terminated"))]
+    estimator = loss.value_estimator
+    advantage, target = gae_advantages(*args, estimator.gamma, estimator.lmbda)
+    reference, reference_target = generalized_advantage_estimate(estimator.gamma, estimator.lmbda, args[1], args[2], args[0], args[3], args[4])
+    assert torch.equal(advantage, reference) and torch.equal(target, reference_target)
+
+    # PPO's staleness is its own log-weight: what one more actor call on the minibatch gives.
+    minibatch = _gather(theirs, torch.stack([torch.randperm(512)[:64] for _ in SEEDS]))
+    loss(minibatch)
+    kept = log_ratio(loss, minibatch)
+    with torch.no_grad():
+        again = actor.get_dist(minibatch.clone(False)).log_prob(minibatch.get("action")) - minibatch.get(loss.tensor_keys.sample_log_prob)
+    assert torch.equal(kept, again)
+    assert torch.equal(log_ratio(loss, minibatch), again)  # taken once; then from the actor
 
 
 @pytest.mark.parametrize("method", ["ppo", "ppo_dg", "ppo_pg"])

@@ -21,7 +21,7 @@ from omegaconf import DictConfig
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 from torchrl.objectives.utils import distance_loss
-from torchrl.objectives.value import TD0Estimator, TD1Estimator
+from torchrl.objectives.value import GAE, TD0Estimator, TD1Estimator
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 from torchrl_delight.study.config import surprisal_clip
@@ -103,6 +103,75 @@ def td1_returns(
     for t in range(last - 1, -1, -1):
         following = out[t] = bias[t] + carry[t] * following
     return torch.from_numpy(np.moveaxis(out, 0, time_dim)).to(device=reward.device, dtype=reward.dtype)
+
+
+def gae_advantages(
+    reward: torch.Tensor,
+    value: torch.Tensor,
+    next_value: torch.Tensor,
+    done: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: torch.Tensor,
+    lmbda: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """TorchRL's ``generalized_advantage_estimate`` on ``[*batch, T, 1]`` tensors: (advantage, value target).
+
+    ``A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}``, ``delta_t = r_t + gamma (1 -
+    terminated_t) V(s'_t) - V(s_t)``, with TorchRL's float32 operations in its order: the
+    same numbers, from a loop over time in NumPy instead of one of torch calls (a
+    2,048-step rollout: about 60 ms a call there, a few here).
+
+    Examples:
+        >>> import torch
+        >>> one = torch.ones(1, 3, 1)
+        >>> end = torch.tensor([False, False, True]).reshape(1, 3, 1)
+        >>> advantage, _ = gae_advantages(one, 0 * one, 0 * one, end, end, torch.tensor(0.5), torch.tensor(1.0))
+        >>> advantage.flatten().tolist()
+        [1.75, 1.5, 1.0]
+    """
+    delta = reward + (gamma * (~terminated).int()) * next_value - value
+    discount = lmbda * gamma * (~done).int()
+    delta_t = np.moveaxis(delta.detach().numpy(), -2, 0)
+    discount_t = np.moveaxis(discount.detach().numpy(), -2, 0)
+    advantage_t = np.empty_like(delta_t)
+    following = np.zeros_like(delta_t[0])
+    for t in range(len(delta_t) - 1, -1, -1):
+        following = advantage_t[t] = delta_t[t] + following * discount_t[t]
+    advantage = torch.from_numpy(np.moveaxis(advantage_t, 0, -2))
+    return advantage, advantage + value
+
+
+def is_plain_gae(estimator, critic) -> bool:
+    """``estimator`` is TorchRL's GAE itself on ``critic``, with none of its options that change the arithmetic."""
+    return (
+        type(estimator) is GAE and estimator.value_network is critic and not estimator.average_gae
+        and not estimator.shifted and not estimator.auto_reset_env and not estimator.vectorized
+    )
+
+
+def estimate_gae(estimator, batch: TensorDictBase) -> TensorDictBase:
+    """``estimator(batch)`` (no gradients): where it is a plain GAE on a study critic
+    (:func:`is_plain_gae`), computed directly, ``V(s)`` and ``V(s')`` from the critic called
+    on the batch's observations and :func:`gae_advantages`; writes the keys TorchRL's
+    writes (the state values, the advantage, the value target)."""
+    keys = estimator.tensor_keys
+    critic = estimator.value_network
+    if not is_plain_gae(estimator, critic) or batch.get(keys.steps_to_next_obs, None) is not None:
+        with torch.no_grad():
+            return estimator(batch)
+    (observation_key,) = critic.in_keys
+    with torch.no_grad():
+        value = critic.module(batch.get(observation_key))
+        next_value = critic.module(batch.get(("next", observation_key)))
+    done = batch.get(("next", keys.done))
+    terminated = batch.get(("next", keys.terminated), done)
+    advantage, target = gae_advantages(batch.get(("next", keys.reward)), value, next_value, done, terminated,
+                                       estimator.gamma, estimator.lmbda)
+    batch.set(keys.value, value)
+    batch.set(("next", keys.value), next_value)
+    batch.set(keys.advantage, advantage)
+    batch.set(keys.value_target, target)
+    return batch
 
 
 class StudyReinforceLoss(DelightReinforceLoss):
@@ -296,14 +365,27 @@ def make_dqn_loss(cfgs: list[DictConfig], q_network) -> StudyDQNLoss:
     return loss
 
 
-def make_ppo_loss(cfgs: list[DictConfig], actor, critic) -> ClipPPOLoss:
+class StudyClipPPOLoss(ClipPPOLoss):
+    """TorchRL's ``ClipPPOLoss``, unchanged, that keeps its last log-weight
+    ``log pi_now(a|s) - log pi_behaviour(a|s)`` (detached, ``last_log_ratio``): the PPO loop's
+    staleness without a second actor call on the minibatch (a fifth of PPO's update)."""
+
+    last_log_ratio = None
+
+    def _log_weight(self, tensordict, adv_shape):
+        log_weight, *rest = super()._log_weight(tensordict, adv_shape)
+        vars(self)["last_log_ratio"] = log_weight.detach().squeeze(-1)  # nn.Module's setattr is slower
+        return (log_weight, *rest)
+
+
+def make_ppo_loss(cfgs: list[DictConfig], actor, critic) -> StudyClipPPOLoss:
     """TorchRL's ``ClipPPOLoss`` with its GAE, unchanged, for a population's members.
 
     Per-sample losses (``reduction="none"``), so that each member's loss is its own
     minibatch mean, and advantages standardised per member (dimension 0 excluded).
     """
     method = cfgs[0].method
-    loss = ClipPPOLoss(
+    loss = StudyClipPPOLoss(
         actor,
         critic,
         clip_epsilon=float(method.clip_epsilon),

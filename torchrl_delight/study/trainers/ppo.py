@@ -30,7 +30,7 @@ from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy
 from torchrl_delight.study.trainers.harness import Harness
 from torchrl_delight.study.trainers.losses import (
-    StudyReinforceLoss, make_ppo_loss, policy_gate_settings,
+    StudyReinforceLoss, estimate_gae, make_ppo_loss, policy_gate_settings,
 )
 from torchrl_delight.study.trainers.optim import clear_grads, clip_member_grad_norms
 
@@ -182,14 +182,13 @@ def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, ac
         behaviour = loss.actor_network.get_dist(batch.clone(False)).log_prob(batch.get(action_key))
         batch.set(log_prob_key, behaviour)
     for _ in range(int(method.epochs)):
-        with torch.no_grad():
-            loss.value_estimator(batch)  # GAE on the whole rollout, each epoch (as TorchRL's example)
+        estimate_gae(loss.value_estimator, batch)  # GAE on the whole rollout, each epoch (as TorchRL's example)
         order_k = order.permutations(steps)
         for start in range(0, steps - size + 1, size):
             minibatch = _gather(batch, order_k[:, start : start + size])
             out = loss(minibatch)
             means = [out[key].reshape(members, -1).mean(1) for key in keys]  # [K] each
-            stale = (current_log_prob(loss, minibatch) - minibatch.get(log_prob_key)).abs().reshape(members, -1)
+            stale = log_ratio(loss, minibatch).abs().reshape(members, -1)
             clear_grads(optimizer)
             total(means[: len(terms)]).backward()
             clip_member_grad_norms(params, float(method.max_grad_norm))
@@ -207,15 +206,18 @@ def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, ac
     ]
 
 
-def current_log_prob(loss, minibatch) -> torch.Tensor:
-    """``log pi_now(a|s)`` on ``minibatch`` (detached), the policy's at this gradient step: the one the
-    delight arms' loss just computed, or (ClipPPOLoss keeps its own) one more actor call."""
+def log_ratio(loss, minibatch) -> torch.Tensor:
+    """``log pi_now(a|s) - log pi_behaviour(a|s)`` on ``minibatch`` (detached), ``pi_now`` the policy at this
+    gradient step: from what the loss just computed (PPO's log-weight, the delight arms' log-probability)."""
+    ratio = vars(loss).pop("last_log_ratio", None)
+    if ratio is not None:
+        return ratio
     log_prob = getattr(loss, "last_log_prob", None)
-    if log_prob is not None:
-        loss.last_log_prob = None
-        return log_prob
-    with torch.no_grad():
-        return loss.actor_network.get_dist(minibatch.clone(False)).log_prob(minibatch.get(loss.tensor_keys.action))
+    if log_prob is None:
+        with torch.no_grad():
+            log_prob = loss.actor_network.get_dist(minibatch.clone(False)).log_prob(minibatch.get(loss.tensor_keys.action))
+    loss.last_log_prob = None
+    return log_prob - minibatch.get(loss.tensor_keys.sample_log_prob)
 
 
 def total(terms: list[torch.Tensor]) -> torch.Tensor:
