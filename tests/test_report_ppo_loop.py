@@ -118,6 +118,18 @@ def test_the_report_reads_summaries_alone_and_keeps_epochs_apart(loop_sweep, tmp
     assert len(result["runs"]) == 2 * len(ARMS) * 5 and not result["warnings"]  # epochs=1 and 10: not duplicates
 
 
+def test_a_task_with_only_its_one_epoch_arms_finished_keeps_them_apart_from_ppos_epochs(tmp_path):
+    root = tmp_path / "loop"
+    for (method, eta, epochs), base in ARMS.items():
+        if epochs == 1:
+            for seed in SEEDS:
+                fake_loop_run(root, "cheetah", method, eta, epochs, seed, base + 10 * seed)
+    report([root], tmp_path / "out")
+    header = (tmp_path / "out" / "ppo_loop.md").read_text().splitlines()
+    columns = next(line for line in header if line.startswith("| Task | env steps"))
+    assert "DG η=1, 1 epoch" in columns and "| DG η=1 |" not in columns
+
+
 def test_the_continuous_studys_ppo_runs_stay_out(loop_sweep, tmp_path):
     other = tmp_path / "continuous"
     for seed in SEEDS:  # the continuous study's PPO on pendulum, far below the loop's

@@ -75,8 +75,12 @@ def ppo_loop_arms(runs: list[Run]) -> dict:
     arms = {}
     for task, task_runs in sorted(by_task.items()):
         ppo = Counter(run.epochs for run in task_runs if run.method == "ppo")
-        # The task's PPO epochs: its PPO runs' (their most common), else its most epochs.
+        # The task's PPO epochs: its PPO runs' (their most common), else its most epochs where more
+        # than one (no task's PPO trains one epoch a rollout: a task whose one-epoch arms alone have
+        # finished keeps them labelled as such).
         ppo_epochs = ppo.most_common(1)[0][0] if ppo else max(run.epochs or 0 for run in task_runs)
+        if not ppo and ppo_epochs == 1:
+            ppo_epochs = None
         groups = defaultdict(list)
         for run in task_runs:
             epochs = PPO_EPOCHS if run.epochs == ppo_epochs else run.epochs
