@@ -12,7 +12,7 @@ from training import (
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import make_critic, make_policy
-from torchrl_delight.study.trainers.losses import estimate_gae, gae_advantages, make_ppo_loss
+from torchrl_delight.study.trainers.losses import estimate_gae, gae_advantages, is_plain_gae, make_ppo_loss
 from torchrl_delight.study.trainers.optim import MemberAdam
 from torchrl_delight.study.trainers.ppo import (
     MinibatchOrder, _gather, log_ratio, make_collector, make_ppo_pg_loss, standardize_as_ppo, update,
@@ -113,6 +113,7 @@ def test_the_loops_gae_is_torchrls_and_ppos_kept_log_ratio_is_a_second_actor_cal
     theirs = batch.clone()
     with torch.no_grad():
         loss.value_estimator(theirs)
+    assert is_plain_gae(loss.value_estimator)  # the direct path is the one compared below
     mine = estimate_gae(loss.value_estimator, batch.clone())
     for key in ("state_value", ("next", "state_value"), "advantage", "value_target"):
         assert torch.allclose(mine.get(key), theirs.get(key), rtol=1e-5, atol=1e-5), key

@@ -141,10 +141,13 @@ def gae_advantages(
     return advantage, advantage + value
 
 
-def is_plain_gae(estimator, critic) -> bool:
-    """``estimator`` is TorchRL's GAE itself on ``critic``, with none of its options that change the arithmetic."""
+def is_plain_gae(estimator) -> bool:
+    """``estimator`` is TorchRL's GAE itself on a study critic (a :class:`~torchrl_delight.study.modules.StackedMLP`
+    of the observation, which :func:`estimate_gae` calls directly), with none of its options that change the arithmetic."""
+    critic = estimator.value_network
     return (
-        type(estimator) is GAE and estimator.value_network is critic and not estimator.average_gae
+        type(estimator) is GAE and critic is not None and isinstance(getattr(critic, "module", None), StackedMLP)
+        and len(critic.in_keys) == 1 and not estimator.average_gae
         and not estimator.shifted and not estimator.auto_reset_env and not estimator.vectorized
     )
 
@@ -155,10 +158,10 @@ def estimate_gae(estimator, batch: TensorDictBase) -> TensorDictBase:
     on the batch's observations and :func:`gae_advantages`; writes the keys TorchRL's
     writes (the state values, the advantage, the value target)."""
     keys = estimator.tensor_keys
-    critic = estimator.value_network
-    if not is_plain_gae(estimator, critic) or batch.get(keys.steps_to_next_obs, None) is not None:
+    if not is_plain_gae(estimator) or batch.get(keys.steps_to_next_obs, None) is not None:
         with torch.no_grad():
             return estimator(batch)
+    critic = estimator.value_network
     (observation_key,) = critic.in_keys
     with torch.no_grad():
         value = critic.module(batch.get(observation_key))
