@@ -97,9 +97,15 @@ def sweep_seconds(contest: dict, size: int, episodes: int) -> tuple[float, dict]
         start = time.perf_counter()
         subprocess.run(command, check=True, capture_output=True, env={**os.environ, "RL_WARNINGS": "False"})
         elapsed = time.perf_counter() - start
-        if len(list(Path(sweep_dir).glob("*/summary.json"))) != contest["runs"]:
+        summaries = [json.loads(path.read_text()) for path in Path(sweep_dir).glob("*/summary.json")]
+        if len(summaries) != contest["runs"]:
             raise RuntimeError(f"population.size={size}: not every run finished")
-        return elapsed, busiest_calls(Path(sweep_dir), contest["lockstep_episodes"])
+        return elapsed, {
+            **busiest_calls(Path(sweep_dir), contest["lockstep_episodes"]),
+            # training alone, start-up excluded: the steady state's denominator (benchmarks/jax_population.py)
+            "longest_wall_seconds": max(summary["wall_seconds"] for summary in summaries),
+            "final_mean50": statistics.fmean(summary["final_mean50_return"] for summary in summaries),
+        }
 
 
 def label(size: int) -> str:
