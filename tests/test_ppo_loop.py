@@ -76,8 +76,13 @@ def test_the_arms_differ_from_ppo_in_the_actor_term_and_from_each_other_in_the_g
     # The gate is the only difference between the two arms: the same log-probabilities, and
     # the gated term is w times the vanilla one, w = sigmoid(A l / eta), l = -log pi (clipped where continuous).
     dg(minibatch), pg(minibatch)
-    log_prob = dg.last_log_prob
-    assert torch.equal(log_prob, pg.last_log_prob)
+    log_ratio = dg.last_log_ratio  # log pi_now - log pi_behaviour, kept for the loop's staleness
+    assert torch.equal(log_ratio, pg.last_log_ratio)
+    behaviour = minibatch.get(dg.tensor_keys.sample_log_prob)
+    with torch.no_grad():
+        again = actor.get_dist(minibatch.clone(False)).log_prob(minibatch.get("action")) - behaviour
+    assert torch.allclose(log_ratio, again, atol=1e-6)  # what one more actor call on the minibatch gives
+    log_prob = log_ratio + behaviour
     A = standardized.squeeze(-1)
     clip = 10.0 if env == "pendulum" else None
     ell = -log_prob if clip is None else (-log_prob).clamp(-clip, clip)

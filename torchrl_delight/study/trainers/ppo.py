@@ -108,7 +108,6 @@ class PPOLoopReinforceLoss(StudyReinforceLoss):
         object.__setattr__(self, "_ppo", ppo)  # not a submodule: the same networks, used for its critic term
         self.value_estimator = ppo.value_estimator
         self.set_keys(sample_log_prob=ppo.tensor_keys.sample_log_prob)
-        self.last_log_prob = None
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         ppo = self._ppo
@@ -128,7 +127,8 @@ class PPOLoopReinforceLoss(StudyReinforceLoss):
 
     def log_prob_and_entropy(self, tensordict: TensorDictBase, with_entropy: bool = True):
         log_prob, entropy = super().log_prob_and_entropy(tensordict, with_entropy or self._ppo.entropy_bonus)
-        self.last_log_prob = log_prob.detach()  # for the loop's staleness
+        # The loop's staleness, kept as StudyClipPPOLoss keeps PPO's (the instance dict: nn.Module's setattr is slower).
+        vars(self)["last_log_ratio"] = log_prob.detach() - tensordict.get(self.tensor_keys.sample_log_prob)
         if self._ppo.entropy_bonus:
             vars(self)["_entropy"] = entropy
         return log_prob, entropy
@@ -208,15 +208,13 @@ def update(loss, optimizer, batch, order: MinibatchOrder, method: DictConfig, ac
 
 def log_ratio(loss, minibatch) -> torch.Tensor:
     """``log pi_now(a|s) - log pi_behaviour(a|s)`` on ``minibatch`` (detached), ``pi_now`` the policy at this
-    gradient step: from what the loss just computed (PPO's log-weight, the delight arms' log-probability)."""
+    gradient step: what the loss just computed (``last_log_ratio``: PPO's log-weight, the delight arms'
+    log-probability less the behaviour's), or, from a loss that keeps none, a second actor call."""
     ratio = vars(loss).pop("last_log_ratio", None)
     if ratio is not None:
         return ratio
-    log_prob = getattr(loss, "last_log_prob", None)
-    if log_prob is None:
-        with torch.no_grad():
-            log_prob = loss.actor_network.get_dist(minibatch.clone(False)).log_prob(minibatch.get(loss.tensor_keys.action))
-    loss.last_log_prob = None
+    with torch.no_grad():
+        log_prob = loss.actor_network.get_dist(minibatch.clone(False)).log_prob(minibatch.get(loss.tensor_keys.action))
     return log_prob - minibatch.get(loss.tensor_keys.sample_log_prob)
 
 
