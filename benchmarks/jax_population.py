@@ -90,7 +90,8 @@ def peer_command(name: str, episodes: int, workers: int) -> tuple[float, dict]:
 def run_contest(name: str, episodes: int | None, repeats: int) -> dict:
     contest = CONTESTS[name]
     episodes = episodes or contest["episodes"]
-    sides = [label(size) for size in contest["sizes"] if size > 1] + ["jax"]
+    sizes = {label(size): size for size in contest["sizes"] if size > 1}  # our sides; then the peer's
+    sides = [*sizes, "jax"]
     samples = {side: {"seconds": [], "steady": [], "final_mean50": []} for side in sides}
     for round_ in range(repeats):
         for side in sides if round_ % 2 == 0 else list(reversed(sides)):
@@ -98,8 +99,7 @@ def run_contest(name: str, episodes: int | None, repeats: int) -> dict:
                 seconds, result = peer_command(name, episodes, WORKERS)
                 steady, final = result["env_steps"] / result["train_seconds"], result["final_mean50"]
             else:
-                size = int(side.split("=")[1])
-                seconds, calls = sweep_seconds(contest, size, episodes)
+                seconds, calls = sweep_seconds(contest, sizes[side], episodes)
                 steady, final = calls["env_steps"] / calls["longest_wall_seconds"], calls["final_mean50"]
             for key, value in (("seconds", seconds), ("steady", steady), ("final_mean50", final)):
                 samples[side][key].append(value)
