@@ -17,6 +17,7 @@ from torchrl_delight.study.collectors import (
     TorchRLTransitionRunner,
     episode_stats,
 )
+from torchrl_delight.study.collectors.episodes import padded_horizon
 from torchrl_delight.study.envs import shaped_reward, terrain_height
 from torchrl_delight.study.envs.transforms import RewardShaping, make_torchrl_env
 from helpers import critic as helper_critic
@@ -61,7 +62,7 @@ def test_fast_episode_batch_layout():
     assert batch.shape[0] == 2 and [len(s) for s in stats] == [3, 2]
     mask = batch["collector", "mask"]
     assert mask.sum(-1).tolist() == [sum(s.length for s in member) for member in stats]
-    assert batch.shape[1] == max(mask.sum(-1).tolist())  # padded to the longest member
+    assert batch.shape[1] == padded_horizon(max(mask.sum(-1).tolist())) > max(mask.sum(-1).tolist())  # padded past the longest member
     for k in range(2):
         member = member_batch(batch, k)
         done = member["next", "done"].squeeze(-1)

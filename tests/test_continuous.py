@@ -10,11 +10,11 @@ from tensordict import TensorDict
 from torchrl_delight import DelightReinforceLoss
 from torchrl_delight.study.app import run_population
 from torchrl_delight.study.collectors import FastEpisodeCollector, TanhNormalActions
-from torchrl_delight.study.collectors.episodes import MemberDraws
+from torchrl_delight.study.collectors.episodes import MemberDraws, padded_horizon
 from torchrl_delight.study.config import surprisal_clip
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.modules import LOC_BOUND, acting_policy, logits_module, make_critic, make_gaussian_actor
-from training import compose_config, metrics, pendulum_random_return, train_in_process
+from training import compose_config, metrics, pendulum_random_return, train_in_process, without_wall_time
 
 PENDULUM = describe("Pendulum-v1")
 
@@ -90,10 +90,12 @@ def collect(seeds, episodes=1, actor=None):
 
 def test_collected_actions_are_within_the_bounds_and_scored_by_the_actor():
     actor, (batch,) = collect([0, 1])
-    action = batch["action"]
-    assert action.shape == (2, 200, 1) and action.dtype == torch.float32
+    mask = batch["collector", "mask"]
+    assert batch["action"].shape == (2, padded_horizon(200), 1) and batch["action"].dtype == torch.float32
+    assert mask.sum(-1).tolist() == [200, 200]
+    action = batch["action"][mask]
     assert (action.abs() < 2.0).all() and action.std() > 0.3
-    log_prob = actor.get_dist(batch.clone()).log_prob(action)
+    log_prob = actor.get_dist(batch.clone()).log_prob(batch["action"])[mask]
     assert torch.isfinite(log_prob).all()
 
 
@@ -142,19 +144,16 @@ def train_members(tmp_path, name, seeds, *overrides):
     return dirs
 
 
-@pytest.mark.parametrize("method", ["dpg", "ppo"])
+@pytest.mark.parametrize("method", ["dpg", "ppo", "ppo_dg"])
 def test_a_continuous_member_does_not_depend_on_its_neighbours(tmp_path, method):
-    # PPO: two 1,024-step rollouts (the second after an update), cut mid-episode; two epochs each.
-    budget = ["env=pendulum", "method=ppo", "env_steps=2048", "method.rollout_steps=1024", "method.epochs=2"] if method == "ppo" else [
-        "env=pendulum", "method=dpg", "episodes=12"]
+    # PPO's loop: two 1,024-step rollouts (the second after an update), cut mid-episode; two epochs each.
+    budget = ["env=pendulum", f"method={method}", "episodes=12"] if method == "dpg" else [
+        "env=pendulum", f"method={method}", "env_steps=2048", "method.rollout_steps=1024", "method.epochs=2"]
     alone = train_members(tmp_path, "alone", [1], *budget)[0]
-    among = train_members(tmp_path, "crowd", [0, 2, 1], *budget)[-1]
-    rows_alone, rows_among = metrics(alone), metrics(among)
-    assert len(rows_alone) == len(rows_among) > 0
-    keys = ("return", "loss_objective", "loss_critic") if method == "ppo" else ("return", "loss_actor", "loss_value", "gate_mean")
-    for a, b in zip(rows_alone, rows_among):
-        for key in keys:  # the same episodes; float rounding apart (batched kernels round by batch size)
-            assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-3, abs=1e-5), key
+    among = train_members(tmp_path, "crowd", [0, 2, 3, 4, 5, 1], *budget)[-1]
+    rows_alone = metrics(alone)
+    assert len(rows_alone) > 0
+    assert without_wall_time(rows_alone) == without_wall_time(metrics(among))  # bitwise
 
 
 @pytest.mark.slow

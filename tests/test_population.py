@@ -124,16 +124,12 @@ def train_members(tmp_path, name, members, *overrides):
 
 
 def test_a_member_does_not_depend_on_its_neighbours(tmp_path):
-    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=40")[0]
-    crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in range(16) if seed != 1][:7] + [(1, 1.0)], "episodes=40")
-    among = crowd[-1]
-    rows_alone, rows_among = metrics(alone), metrics(among)
-    # Same episodes, step for step; the losses agree to float rounding (batched kernels
-    # round differently for different numbers of members).
-    assert [r["length"] for r in rows_alone] == [r["length"] for r in rows_among]
-    for a, b in zip(rows_alone, rows_among):
-        for key in ("loss_actor", "loss_value", "gate_mean", "entropy"):
-            assert float(a[key]) == pytest.approx(float(b[key]), rel=1e-4, abs=1e-6), key
+    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=60")[0]
+    crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in range(16) if seed != 1] + [(1, 1.0)], "episodes=60")
+    # Bitwise the same metrics alone and among 15 others, whose episodes are longer or shorter.
+    assert without_wall_time(metrics(alone)) == without_wall_time(metrics(crowd[-1]))
+    lengths = [[int(r["length"]) for r in metrics(member)] for member in crowd]
+    assert any(max(column) > column[-1] for column in zip(*lengths))  # padded past its own episodes
 
 
 DQN_SHORT = ["method=delight_dqn", "method.learning_starts=100", "method.target_update_episodes=3"]
@@ -144,12 +140,9 @@ def test_a_dqn_member_does_not_depend_on_its_neighbours(tmp_path):
     alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=15", *DQN_SHORT)[0]
     crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in (0, 2, 3, 4, 5, 6, 7)] + [(1, 1.0)],
                           "episodes=15", *DQN_SHORT)
-    rows_alone, rows_among = metrics(alone), metrics(crowd[-1])
-    assert [r["length"] for r in rows_alone] == [r["length"] for r in rows_among]
+    rows_alone = metrics(alone)
     assert int(rows_alone[-1]["updates"]) > 0 and sum(int(r["updates"]) > 0 for r in rows_alone) >= 5
-    for a, b in zip(rows_alone, rows_among):
-        for key in ("loss", "gate_mean", "td_error_abs_mean", "epsilon"):
-            assert float(a[key] or "nan") == pytest.approx(float(b[key] or "nan"), rel=1e-4, abs=1e-6, nan_ok=True), key
+    assert without_wall_time(rows_alone) == without_wall_time(metrics(crowd[-1]))
 
 
 def test_a_dqn_population_is_deterministic_and_resumes_from_its_checkpoints(tmp_path):

@@ -25,10 +25,10 @@ class StackedMLP(nn.Module):
     """``len(seeds)`` independent Linear-ReLU-Linear networks, evaluated together.
 
     Weights are ``[K, n_out, n_in]`` tensors (each member's as ``nn.Linear`` lays out
-    its weight) and a forward is two ``torch.baddbmm`` calls on their transposed views,
-    so member ``k``'s output is computed from its own weights only, among K
-    members as alone (to float rounding: CPU kernels may round differently for
-    different K, e.g. on a one-output layer). Member ``k`` is initialised from its own seed,
+    its weight) and a forward is two :func:`stacked_linear` calls (``torch.baddbmm`` on
+    their transposed views), so member ``k``'s output and gradients are computed from its
+    own weights and rows only, bitwise the same among K members as alone, and whatever
+    zero rows pad its batch. Member ``k`` is initialised from its own seed,
     as ``nn.Linear`` initialises (uniform in ``+-1/sqrt(fan_in)``), so its start does
     not depend on its neighbours.
 
@@ -77,8 +77,8 @@ class StackedMLP(nn.Module):
         shape = x.shape
         if x.ndim < 3:
             x = x.reshape(weight1.shape[0], 1, shape[-1])
-        hidden = torch.baddbmm(bias1, x, weight1.mT).relu_()
-        out = torch.baddbmm(bias2, hidden, weight2.mT)
+        hidden = stacked_linear(x, weight1, bias1).relu_()
+        out = stacked_linear(hidden, weight2, bias2)
         return out.reshape(*shape[:-1], out.shape[-1]) if len(shape) < 3 else out
 
     def acting_forward(self):
@@ -102,6 +102,54 @@ class StackedMLP(nn.Module):
             return out
 
         return act
+
+
+# Sums over a batch's rows (the weights' gradients) are taken in blocks of this many rows.
+ROW_BLOCK = 32
+
+
+def stacked_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """Each member's ``x_k @ weight_k.T + bias_k`` (``[K, N, in]``, ``[K, out, in]``, ``[K, 1, out]``),
+    member k's numbers the same whatever its neighbours and however many zero rows pad its batch.
+
+    CPU kernels would otherwise round a member's numbers by the company it keeps: a
+    one-output product of a single member takes a matrix-vector kernel (so one-output
+    layers get a zero second output, sliced off), and the weight gradient, a sum over the
+    batch's rows, is blocked by the kernel according to the whole batch's length (so it is
+    summed here in blocks of :data:`ROW_BLOCK` rows, zero blocks adding exactly nothing).
+    """
+    if weight.shape[1] == 1:
+        weight = torch.cat([weight, torch.zeros_like(weight)], 1)
+        bias = torch.cat([bias, torch.zeros_like(bias)], -1)
+        return stacked_linear(x, weight, bias)[..., :1]
+    if torch.is_grad_enabled() and (weight.requires_grad or bias.requires_grad or x.requires_grad):
+        return _BlockedStackedLinear.apply(x, weight, bias)
+    return torch.baddbmm(bias, x, weight.mT)
+
+
+class _BlockedStackedLinear(torch.autograd.Function):
+    """``baddbmm(bias, x, weight.mT)`` whose weight gradient sums the rows in blocks (:func:`stacked_linear`)."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias):
+        ctx.save_for_backward(x, weight)
+        return torch.baddbmm(bias, x, weight.mT)
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, weight = ctx.saved_tensors
+        members, rows = x.shape[:2]
+        grad_x = torch.bmm(grad, weight) if ctx.needs_input_grad[0] else None
+        grad_weight = None
+        if ctx.needs_input_grad[1]:
+            if rows > ROW_BLOCK and rows % ROW_BLOCK == 0:
+                blocks = members * (rows // ROW_BLOCK)
+                partial = torch.bmm(grad.reshape(blocks, ROW_BLOCK, -1).mT, x.reshape(blocks, ROW_BLOCK, -1))
+                grad_weight = partial.reshape(members, rows // ROW_BLOCK, *weight.shape[1:]).sum(1)
+            else:
+                grad_weight = torch.bmm(grad.mT, x)
+        grad_bias = grad.sum(1, keepdim=True) if ctx.needs_input_grad[2] else None
+        return grad_x, grad_weight, grad_bias
 
 
 def make_actor(n_obs: int, n_actions: int, hidden: int, seeds: list[int]) -> ProbabilisticActor:

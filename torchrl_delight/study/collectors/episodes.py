@@ -21,6 +21,7 @@ from torchrl_delight.study.collectors.actions import CategoricalActions, TanhNor
 from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
 from torchrl_delight.study.envs import shaped_reward
 from torchrl_delight.study.envs.slots import make_slots, slot_index
+from torchrl_delight.study.modules import ROW_BLOCK
 from torchrl_delight.study.replay import nested_tensordict
 
 # Seeds of the environments of one run: env i starts from seed + ENV_SEED_STRIDE * i.
@@ -100,7 +101,7 @@ class FastEpisodeCollector:
 
     :meth:`collect` returns a ``[K, T]`` batch in TorchRL's layout, each member's
     episodes concatenated along time (``traj_format="cat"``) and padded to the
-    longest member's: ``observation``, ``action``, ``done``/``terminated``/``truncated``
+    longest member's (:func:`padded_horizon`): ``observation``, ``action``, ``done``/``terminated``/``truncated``
     and ``("next", ...)`` with ``observation``, ``reward`` (shaped), ``true_reward``,
     ``done``, ``terminated``, ``truncated``, plus ``("collector", "traj_ids")`` and
     ``("collector", "mask")`` (false on padding, which TorchRL's losses skip).
@@ -203,7 +204,7 @@ class FastEpisodeCollector:
         return self.sampler(output, live, self._draws.take(members, self.n_envs * per_action))
 
     def _as_tensordict(self, counts: list[int], lengths: np.ndarray) -> TensorDictBase:
-        horizon = max(max(int(lengths[k, :n].sum()) for k, n in enumerate(counts)), 1)
+        horizon = padded_horizon(max(int(lengths[k, :n].sum()) for k, n in enumerate(counts)))
         K = self.members
         obs_size = self._obs.shape[-1]
         observation = np.zeros((K, horizon, obs_size), dtype=np.float32)
@@ -331,3 +332,13 @@ class TorchRLEpisodeCollector:
 
     def close(self) -> None:
         self._collector.shutdown()
+
+
+
+def padded_horizon(longest: int) -> int:
+    """A batch's time steps: its longest member's, rounded up to whole blocks of
+    :data:`~torchrl_delight.study.modules.ROW_BLOCK` (at least one), so that a member's
+    numbers do not depend on how much longer its neighbours' episodes are (the networks
+    sum gradients in such blocks; elementwise kernels step in SIMD blocks that divide it
+    and would round a member's last few steps one by one)."""
+    return max(-(-longest // ROW_BLOCK), 1) * ROW_BLOCK

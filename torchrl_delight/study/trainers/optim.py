@@ -29,7 +29,11 @@ def clip_member_grad_norms(params: list[torch.Tensor], max_norm: float) -> torch
     on its own: member k's gradients (its slices of every parameter) are scaled to a norm
     of at most ``max_norm``, as its solo run's would be. Returns the K norms before clipping."""
     grads = [p.grad for p in params if p.grad is not None]
-    norms = torch.stack([g.reshape(g.shape[0], -1).square().sum(1) for g in grads]).sum(0).sqrt()
+    squares = iter([g.reshape(g.shape[0], -1).square().sum(1) for g in grads])
+    norms = next(squares)
+    for square in squares:  # added in order, not reduced over a stack: a reduction's order would depend on K
+        norms = norms + square
+    norms = norms.sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.reshape(-1, *(1,) * (g.ndim - 1)))
@@ -41,6 +45,13 @@ def clear_grads(optimizer) -> None:
     for group in optimizer.param_groups:
         for param in group["params"]:
             param.grad = None
+
+
+# A member's slice of a parameter is stepped as part of the whole stacked tensor only where its
+# size is a multiple of this: the fused kernel steps a tensor in SIMD blocks and its last few
+# elements one by one, which round differently, so a small slice (a one-output layer's bias)
+# would round by its position among the members. Apart, it rounds as in a solo run.
+MEMBER_SLICE_MULTIPLE = 64
 
 
 class MemberAdam:
@@ -90,9 +101,17 @@ class MemberAdam:
         counts = self.counts
         whole = len(members) == self.members and min(counts) == max(counts)
         for params, lr in self.groups:
-            if whole:  # one slice: all of it
+            if whole:  # one slice: all of it, or one per member where a member's is small (MEMBER_SLICE_MULTIPLE)
                 after = torch.tensor(float(counts[0] + 1))
-                tensors = [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], after) for p in params]
+                tensors = [
+                    column
+                    for p in params
+                    for column in (
+                        [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], after)]
+                        if (p.numel() // self.members) % MEMBER_SLICE_MULTIPLE == 0
+                        else [(p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after) for k in members]
+                    )
+                ]
             else:
                 after = {k: torch.tensor(float(counts[k] + 1)) for k in members}
                 tensors = [
