@@ -105,7 +105,7 @@ class StackedMLP(nn.Module):
 
 
 # Sums over a batch's rows (the weights' gradients) are taken in blocks of this many rows.
-ROW_BLOCK = 32
+ROW_BLOCK = 64
 
 
 def stacked_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
@@ -115,20 +115,23 @@ def stacked_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) ->
     CPU kernels would otherwise round a member's numbers by the company it keeps: a
     one-output product of a single member takes a matrix-vector kernel (so one-output
     layers get a zero second output, sliced off), and the weight gradient, a sum over the
-    batch's rows, is blocked by the kernel according to the whole batch's length (so it is
-    summed here in blocks of :data:`ROW_BLOCK` rows, zero blocks adding exactly nothing).
+    batch's rows, is blocked by the kernel according to the whole batch's length (so on
+    batches longer than :data:`ROW_BLOCK` rows it is summed in blocks of that many, each
+    block's sum autograd's own for a batch of one block, zero blocks adding nothing).
     """
     if weight.shape[1] == 1:
         weight = torch.cat([weight, torch.zeros_like(weight)], 1)
         bias = torch.cat([bias, torch.zeros_like(bias)], -1)
         return stacked_linear(x, weight, bias)[..., :1]
-    if torch.is_grad_enabled() and (weight.requires_grad or bias.requires_grad or x.requires_grad):
-        return _BlockedStackedLinear.apply(x, weight, bias)
+    rows = x.shape[1]
+    if rows > ROW_BLOCK and rows % ROW_BLOCK == 0 and torch.is_grad_enabled() and weight.requires_grad:
+        return _RowBlockedLinear.apply(x, weight, bias)
     return torch.baddbmm(bias, x, weight.mT)
 
 
-class _BlockedStackedLinear(torch.autograd.Function):
-    """``baddbmm(bias, x, weight.mT)`` whose weight gradient sums the rows in blocks (:func:`stacked_linear`)."""
+class _RowBlockedLinear(torch.autograd.Function):
+    """``baddbmm(bias, x, weight.mT)`` whose weight gradient sums the rows in blocks (:func:`stacked_linear`);
+    every other gradient as autograd's ``baddbmm`` computes it."""
 
     @staticmethod
     def forward(ctx, x, weight, bias):
@@ -139,15 +142,11 @@ class _BlockedStackedLinear(torch.autograd.Function):
     def backward(ctx, grad):
         x, weight = ctx.saved_tensors
         members, rows = x.shape[:2]
-        grad_x = torch.bmm(grad, weight) if ctx.needs_input_grad[0] else None
-        grad_weight = None
-        if ctx.needs_input_grad[1]:
-            if rows > ROW_BLOCK and rows % ROW_BLOCK == 0:
-                blocks = members * (rows // ROW_BLOCK)
-                partial = torch.bmm(grad.reshape(blocks, ROW_BLOCK, -1).mT, x.reshape(blocks, ROW_BLOCK, -1))
-                grad_weight = partial.reshape(members, rows // ROW_BLOCK, *weight.shape[1:]).sum(1)
-            else:
-                grad_weight = torch.bmm(grad.mT, x)
+        grad_x = grad.bmm(weight) if ctx.needs_input_grad[0] else None
+        blocks = rows // ROW_BLOCK
+        # Each block's x^T grad, as autograd's baddbmm computes its whole batch's.
+        partial = x.reshape(members * blocks, ROW_BLOCK, -1).mT.bmm(grad.reshape(members * blocks, ROW_BLOCK, -1))
+        grad_weight = partial.reshape(members, blocks, *partial.shape[1:]).sum(1).mT
         grad_bias = grad.sum(1, keepdim=True) if ctx.needs_input_grad[2] else None
         return grad_x, grad_weight, grad_bias
 

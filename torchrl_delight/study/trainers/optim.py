@@ -85,6 +85,17 @@ class MemberAdam:
                     raise ValueError(f"every parameter must lead with the {members} members, got shape {tuple(param.shape)}")
                 self.exp_avg[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
                 self.exp_avg_sq[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
+        # Every member at once: each group's tensors as the kernel takes them, a small parameter's
+        # as one view per member (MEMBER_SLICE_MULTIPLE); the views follow in-place updates.
+        self._whole = [self._whole_tensors(params) for params, _ in self.groups]
+
+    def _whole_tensors(self, params: list) -> tuple[list[bool], list, list, list]:
+        apart = [(p.numel() // self.members) % MEMBER_SLICE_MULTIPLE != 0 for p in params]
+        columns = (
+            [view for p, split in zip(params, apart) for view in (t[p].detach().unbind(0) if split else (t[p].detach(),))]
+            for t in ({p: p for p in params}, self.exp_avg, self.exp_avg_sq)
+        )
+        return (apart, *columns)
 
     @property
     def param_groups(self) -> list[dict]:
@@ -100,23 +111,14 @@ class MemberAdam:
             return
         counts = self.counts
         whole = len(members) == self.members and min(counts) == max(counts)
-        for params, lr in self.groups:
-            if whole:  # one slice: all of it, or one per member where a member's is small (MEMBER_SLICE_MULTIPLE)
-                after = torch.tensor(float(counts[0] + 1))
-                tensors = [
-                    column
-                    for p in params
-                    for column in (
-                        [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], after)]
-                        if (p.numel() // self.members) % MEMBER_SLICE_MULTIPLE == 0
-                        else [(p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after) for k in members]
-                    )
-                ]
-            else:
-                after = {k: torch.tensor(float(counts[k] + 1)) for k in members}
-                tensors = [
-                    (p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after[k]) for p in params for k in members
-                ]
+        for (params, lr), (apart, whole_params, exp_avgs, exp_avg_sqs) in zip(self.groups, self._whole):
+            if whole:  # the whole tensors, in one call
+                grads = [g for p, split in zip(params, apart) for g in (p.grad.unbind(0) if split else (p.grad,))]
+                steps = [torch.tensor(float(counts[0] + 1))] * len(grads)
+                self._adam(whole_params, grads, exp_avgs, exp_avg_sqs, steps, lr=lr * self.lr_scale)
+                continue
+            after = {k: torch.tensor(float(counts[k] + 1)) for k in members}
+            tensors = [(p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after[k]) for p in params for k in members]
             self._adam(*(list(column) for column in zip(*tensors)), lr=lr * self.lr_scale)
         for k in members:
             counts[k] += 1
