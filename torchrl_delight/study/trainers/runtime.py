@@ -45,14 +45,18 @@ def fewer_gc_pauses(gen0_threshold: int = 50_000):
 _M_MMAP_THRESHOLD = -3
 
 
-def return_large_blocks_to_the_os(threshold: int = 4 << 20) -> bool:
+def return_large_blocks_to_the_os(threshold: int = (4 << 20) + (64 << 10)) -> bool:
     """Have glibc mmap every allocation of ``threshold`` bytes or more, so freeing it returns it.
 
     By default glibc raises that threshold to the largest block freed so far (up to
     32 MiB), after which a population's per-update tensors, sized by its longest
     episode, are carved from the heap, which fragments and grows: a 20-member
     LunarLander group's process reached 14.6 GB and was killed. A fixed threshold keeps
-    the large blocks out of the heap. Returns False where the C library is not glibc.
+    the large blocks out of the heap. It sits a little above 4 MiB, not at it: batches are
+    whole blocks of rows, so tensors of exactly 4 MiB are common (a 16-member group's
+    512-step hidden layer), and mmapping each of them costs its pages' faults on every
+    update (a 16-member CartPole DPG sweep: 2.6x the page faults, 1.24x the CPU time).
+    Returns False where the C library is not glibc.
     """
     try:
         return bool(ctypes.CDLL("libc.so.6").mallopt(_M_MMAP_THRESHOLD, int(threshold)))
