@@ -55,7 +55,7 @@ def return_large_blocks_to_the_os(threshold: int = (4 << 20) + (64 << 10)) -> bo
     the large blocks out of the heap. It sits a little above 4 MiB, not at it: batches are
     whole blocks of rows, so tensors of exactly 4 MiB are common (a 16-member group's
     512-step hidden layer), and mmapping each of them costs its pages' faults on every
-    update (a 16-member CartPole DPG sweep: 2.6x the page faults, 1.24x the CPU time).
+    update (docs/performance.md, "Bitwise neighbours").
     Returns False where the C library is not glibc.
     """
     try:
