@@ -174,14 +174,21 @@ def dqn_train(keys: jax.Array, etas: jax.Array, episodes: int) -> jax.Array:
                 "returns": jnp.zeros(episodes), "key": env_key}
 
     def member_step(m, eta):
-        """One env step of a member: act, step, store, learn, and end its episode where it ends."""
+        """One env step of a member: act, step, store, learn, and end its episode where it ends.
+
+        A member whose run is done is masked: its small state keeps its old values, and its
+        replay and returns are written with what they held (one row each), so that the
+        masking never selects between whole replays (a copy of the ring every step)."""
+        training = m["episode"] < episodes
         key, action_key, explore_key, sample_key, reset_key = jax.random.split(m["key"], 5)
         epsilon = jnp.maximum(0.01, 0.995 ** m["episode"])
         explore = jax.random.uniform(explore_key) < epsilon
         action = jnp.where(explore, jax.random.randint(action_key, (), 0, 2), jnp.argmax(mlp(m["params"], m["state"])))
         next_state, terminated = cartpole_step(m["state"], action)
         stored = {"obs": m["state"], "act": action, "reward": 1.0, "next_obs": next_state, "terminated": terminated}
-        replay = {name: m["replay"][name].at[m["cursor"]].set(value) for name, value in stored.items()}
+        cursor = m["cursor"]
+        replay = {name: m["replay"][name].at[cursor].set(jnp.where(training, value, m["replay"][name][cursor]))
+                  for name, value in stored.items()}
         size = jnp.minimum(m["size"] + 1, REPLAY)
         index = jax.random.randint(sample_key, (BATCH,), 0, size)
         sample = [replay[name][index] for name in ("obs", "act", "reward", "next_obs", "terminated")]
@@ -196,13 +203,13 @@ def dqn_train(keys: jax.Array, etas: jax.Array, episodes: int) -> jax.Array:
         copy = ended & (episode % TARGET_EVERY == 0)
         stepped = {
             "params": params, "target": jax.tree.map(lambda p, t: jnp.where(copy, p, t), params, m["target"]),
-            "opt": opt, "replay": replay, "size": size, "cursor": (m["cursor"] + 1) % REPLAY,
+            "opt": opt, "size": size, "cursor": (cursor + 1) % REPLAY,
             "state": jnp.where(ended, cartpole_reset(reset_key), next_state), "t": jnp.where(ended, 0, m["t"] + 1),
-            "episode": episode, "ret": jnp.where(ended, 0.0, ret),
-            "returns": jnp.where(ended, m["returns"].at[m["episode"]].set(ret), m["returns"]), "key": key,
+            "episode": episode, "ret": jnp.where(ended, 0.0, ret), "key": key,
         }
-        training = m["episode"] < episodes  # a member whose run is done is masked
-        return jax.tree.map(lambda new, old: jnp.where(training, new, old), stepped, m)
+        small = jax.tree.map(lambda new, old: jnp.where(training, new, old), stepped, {name: m[name] for name in stepped})
+        returns = m["returns"].at[m["episode"]].set(jnp.where(training & ended, ret, m["returns"][m["episode"]]))
+        return {**small, "replay": replay, "returns": returns}
 
     state = jax.lax.while_loop(lambda s: jnp.any(s["episode"] < episodes),
                                lambda s: jax.vmap(member_step)(s, etas), jax.vmap(init)(keys))
