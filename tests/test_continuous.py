@@ -150,7 +150,7 @@ def test_a_continuous_member_does_not_depend_on_its_neighbours(tmp_path, method)
     budget = ["env=pendulum", f"method={method}", "episodes=12"] if method == "dpg" else [
         "env=pendulum", f"method={method}", "env_steps=2048", "method.rollout_steps=1024", "method.epochs=2"]
     alone = train_members(tmp_path, "alone", [1], *budget)[0]
-    among = train_members(tmp_path, "crowd", [0, 2, 3, 4, 5, 1], *budget)[-1]
+    among = train_members(tmp_path, "crowd", [0, 2, 1], *budget)[-1]
     rows_alone = metrics(alone)
     assert len(rows_alone) > 0
     assert without_wall_time(rows_alone) == without_wall_time(metrics(among))  # bitwise

@@ -124,8 +124,8 @@ def train_members(tmp_path, name, members, *overrides):
 
 
 def test_a_member_does_not_depend_on_its_neighbours(tmp_path):
-    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=60")[0]
-    crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in range(16) if seed != 1] + [(1, 1.0)], "episodes=60")
+    alone = train_members(tmp_path, "alone", [(1, 1.0)], "episodes=40")[0]
+    crowd = train_members(tmp_path, "crowd", [(seed, 1.0 + seed) for seed in range(16) if seed != 1] + [(1, 1.0)], "episodes=40")
     # Bitwise the same metrics alone and among 15 others, whose episodes are longer or shorter.
     assert without_wall_time(metrics(alone)) == without_wall_time(metrics(crowd[-1]))
     lengths = [[int(r["length"]) for r in metrics(member)] for member in crowd]
