@@ -29,7 +29,11 @@ def clip_member_grad_norms(params: list[torch.Tensor], max_norm: float) -> torch
     on its own: member k's gradients (its slices of every parameter) are scaled to a norm
     of at most ``max_norm``, as its solo run's would be. Returns the K norms before clipping."""
     grads = [p.grad for p in params if p.grad is not None]
-    norms = torch.stack([g.reshape(g.shape[0], -1).square().sum(1) for g in grads]).sum(0).sqrt()
+    squares = iter([g.reshape(g.shape[0], -1).square().sum(1) for g in grads])
+    norms = next(squares)
+    for square in squares:  # added in order, not reduced over a stack: a reduction's order would depend on K
+        norms = norms + square
+    norms = norms.sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.reshape(-1, *(1,) * (g.ndim - 1)))
@@ -41,6 +45,13 @@ def clear_grads(optimizer) -> None:
     for group in optimizer.param_groups:
         for param in group["params"]:
             param.grad = None
+
+
+# A member's slice of a parameter is stepped as part of the whole stacked tensor only where its
+# size is a multiple of this: the fused kernel steps a tensor in SIMD blocks and its last few
+# elements one by one, which round differently, so a small slice (a one-output layer's bias)
+# would round by its position among the members. Apart, it rounds as in a solo run.
+MEMBER_SLICE_MULTIPLE = 64
 
 
 class MemberAdam:
@@ -74,6 +85,17 @@ class MemberAdam:
                     raise ValueError(f"every parameter must lead with the {members} members, got shape {tuple(param.shape)}")
                 self.exp_avg[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
                 self.exp_avg_sq[param] = torch.zeros_like(param, memory_format=torch.contiguous_format)
+        # Every member at once: each group's tensors as the kernel takes them, a small parameter's
+        # as one view per member (MEMBER_SLICE_MULTIPLE); the views follow in-place updates.
+        self._whole = [self._whole_tensors(params) for params, _ in self.groups]
+
+    def _whole_tensors(self, params: list) -> tuple[list[bool], list, list, list]:
+        apart = [(p.numel() // self.members) % MEMBER_SLICE_MULTIPLE != 0 for p in params]
+        columns = (
+            [view for p, split in zip(params, apart) for view in (t[p].detach().unbind(0) if split else (t[p].detach(),))]
+            for t in ({p: p for p in params}, self.exp_avg, self.exp_avg_sq)
+        )
+        return (apart, *columns)
 
     @property
     def param_groups(self) -> list[dict]:
@@ -89,15 +111,14 @@ class MemberAdam:
             return
         counts = self.counts
         whole = len(members) == self.members and min(counts) == max(counts)
-        for params, lr in self.groups:
-            if whole:  # one slice: all of it
-                after = torch.tensor(float(counts[0] + 1))
-                tensors = [(p, p.grad, self.exp_avg[p], self.exp_avg_sq[p], after) for p in params]
-            else:
-                after = {k: torch.tensor(float(counts[k] + 1)) for k in members}
-                tensors = [
-                    (p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after[k]) for p in params for k in members
-                ]
+        for (params, lr), (apart, whole_params, exp_avgs, exp_avg_sqs) in zip(self.groups, self._whole):
+            if whole:  # the whole tensors, in one call
+                grads = [g for p, split in zip(params, apart) for g in (p.grad.unbind(0) if split else (p.grad,))]
+                steps = [torch.tensor(float(counts[0] + 1))] * len(grads)
+                self._adam(whole_params, grads, exp_avgs, exp_avg_sqs, steps, lr=lr * self.lr_scale)
+                continue
+            after = {k: torch.tensor(float(counts[k] + 1)) for k in members}
+            tensors = [(p[k], p.grad[k], self.exp_avg[p][k], self.exp_avg_sq[p][k], after[k]) for p in params for k in members]
             self._adam(*(list(column) for column in zip(*tensors)), lr=lr * self.lr_scale)
         for k in members:
             counts[k] += 1
