@@ -334,7 +334,6 @@ class TorchRLEpisodeCollector:
         self._collector.shutdown()
 
 
-
 def padded_horizon(longest: int) -> int:
     """A batch's time steps: its longest member's, rounded up to whole blocks of
     :data:`~torchrl_delight.study.modules.ROW_BLOCK` (at least one), so that a member's

@@ -29,11 +29,8 @@ def clip_member_grad_norms(params: list[torch.Tensor], max_norm: float) -> torch
     on its own: member k's gradients (its slices of every parameter) are scaled to a norm
     of at most ``max_norm``, as its solo run's would be. Returns the K norms before clipping."""
     grads = [p.grad for p in params if p.grad is not None]
-    squares = iter([g.reshape(g.shape[0], -1).square().sum(1) for g in grads])
-    norms = next(squares)
-    for square in squares:  # added in order, not reduced over a stack: a reduction's order would depend on K
-        norms = norms + square
-    norms = norms.sqrt()
+    # Added in order, not reduced over a stack: a reduction's order would depend on K.
+    norms = sum(g.reshape(g.shape[0], -1).square().sum(1) for g in grads).sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.reshape(-1, *(1,) * (g.ndim - 1)))
@@ -52,6 +49,11 @@ def clear_grads(optimizer) -> None:
 # elements one by one, which round differently, so a small slice (a one-output layer's bias)
 # would round by its position among the members. Apart, it rounds as in a solo run.
 MEMBER_SLICE_MULTIPLE = 64
+
+
+def _as_kernel_takes(tensors: list[torch.Tensor], apart: list[bool]) -> list[torch.Tensor]:
+    """``tensors`` for the whole-tensor step: each whole, or, where ``apart``, one view per member."""
+    return [view for tensor, split in zip(tensors, apart) for view in (tensor.unbind(0) if split else (tensor,))]
 
 
 class MemberAdam:
@@ -91,11 +93,12 @@ class MemberAdam:
 
     def _whole_tensors(self, params: list) -> tuple[list[bool], list, list, list]:
         apart = [(p.numel() // self.members) % MEMBER_SLICE_MULTIPLE != 0 for p in params]
-        columns = (
-            [view for p, split in zip(params, apart) for view in (t[p].detach().unbind(0) if split else (t[p].detach(),))]
-            for t in ({p: p for p in params}, self.exp_avg, self.exp_avg_sq)
+        return (
+            apart,
+            _as_kernel_takes([p.detach() for p in params], apart),
+            _as_kernel_takes([self.exp_avg[p] for p in params], apart),
+            _as_kernel_takes([self.exp_avg_sq[p] for p in params], apart),
         )
-        return (apart, *columns)
 
     @property
     def param_groups(self) -> list[dict]:
@@ -113,7 +116,7 @@ class MemberAdam:
         whole = len(members) == self.members and min(counts) == max(counts)
         for (params, lr), (apart, whole_params, exp_avgs, exp_avg_sqs) in zip(self.groups, self._whole):
             if whole:  # the whole tensors, in one call
-                grads = [g for p, split in zip(params, apart) for g in (p.grad.unbind(0) if split else (p.grad,))]
+                grads = _as_kernel_takes([p.grad for p in params], apart)
                 steps = [torch.tensor(float(counts[0] + 1))] * len(grads)
                 self._adam(whole_params, grads, exp_avgs, exp_avg_sqs, steps, lr=lr * self.lr_scale)
                 continue
