@@ -20,7 +20,10 @@ and of 8 (whose rows are per member) against one change each:
   replay builds it (``TensorDict._new_unsafe``, unchecked) against TensorDict's public
   constructor;
 - ``td0``: the TD(0) target computed directly (as the study's loss does) against the
-  value estimator's ``value_estimate`` (as the library loss does).
+  value estimator's ``value_estimate`` (as the library loss does);
+- ``wgrad``: the stacked layers' weight gradients taken as ``grad^T x`` where a layer has
+  fewer outputs than inputs (``modules.weight_gradient``) against autograd's order,
+  ``(x^T grad)^T``, for every layer.
 
 Alternated, the order flipped every round, 7 rounds of 500 updates; prints medians in
 microseconds, ratios to the first row, and each change's time as a share of
@@ -49,7 +52,7 @@ from torchrl.objectives import DQNLoss  # noqa: E402
 
 from torchrl_delight import DelightDQNLoss  # noqa: E402
 from torchrl_delight.study.modules import make_q_network  # noqa: E402
-from torchrl_delight.study import replay  # noqa: E402
+from torchrl_delight.study import modules, replay  # noqa: E402
 from torchrl_delight.study.replay import TransitionBuffer  # noqa: E402
 from torchrl_delight.study.trainers.losses import StudyDQNLoss  # noqa: E402
 from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads  # noqa: E402
@@ -131,9 +134,16 @@ def public_tensordict(flat: dict, batch_size) -> TensorDict:
     return TensorDict(replay.nested_dict(flat), batch_size=replay.batch_shape(batch_size))
 
 
-def population_step(members: int, loss_class=StudyDQNLoss, optimizer_class=MemberAdam, sample=None):
+def autograd_order(x: torch.Tensor, grad: torch.Tensor) -> torch.Tensor:
+    """``modules.weight_gradient`` in autograd's order for every layer."""
+    return x.mT.bmm(grad).mT
+
+
+def population_step(members: int, loss_class=StudyDQNLoss, optimizer_class=MemberAdam, sample=None,
+                    weight_gradient=None):
     """train.py's update of ``members`` runs at once (a solo run is a population of one), with ``loss_class``
-    and ``optimizer_class``; ``sample``: each update samples its batch, built by that function."""
+    and ``optimizer_class``; ``sample``: each update samples its batch, built by that function;
+    ``weight_gradient``: the stacked layers' weight gradients taken by that function."""
     loss = loss_class(make_q_network(4, 2, HIDDEN, list(range(members))), double_dqn=True, delay_value=True,
                       action_space="categorical", diagnostics=False, group_dims=1,
                       eta=torch.ones(members), threshold=0.0)
@@ -144,6 +154,15 @@ def population_step(members: int, loss_class=StudyDQNLoss, optimizer_class=Membe
     fixed = buffer.sample(BATCH)
 
     def step():  # as trainers/dqn.py's gradient step, every member learning
+        if weight_gradient is not None:
+            taken, modules.weight_gradient = modules.weight_gradient, weight_gradient
+            try:
+                return update(fixed)
+            finally:
+                modules.weight_gradient = taken
+        return update(fixed)
+
+    def update(fixed):
         data = fixed
         if sample is not None:
             built, replay.nested_tensordict = replay.nested_tensordict, sample
@@ -190,6 +209,7 @@ def groups() -> dict[str, tuple[dict, list]]:
         "adam": ("torch.optim.adam.adam(fused=True)", {"optimizer_class": PublicAdam}),
         "replay": ("sampled, public TensorDict", {"sample": public_tensordict}),
         "td0": ("TD(0) through value_estimate", {"loss_class": EstimatorTD0}),
+        "wgrad": ("weight gradients in autograd's order", {"weight_gradient": autograd_order}),
     }
     out = {"reference": ({
         "plain torch": plain_step(),
@@ -213,8 +233,8 @@ def groups() -> dict[str, tuple[dict, list]]:
 
 def main(argv=None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--rows", nargs="+", choices=["reference", "study", "adam", "replay", "td0"],
-                        default=["reference", "study", "adam", "replay", "td0"])
+    parser.add_argument("--rows", nargs="+", choices=["reference", "study", "adam", "replay", "td0", "wgrad"],
+                        default=["reference", "study", "adam", "replay", "td0", "wgrad"])
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--updates", type=int, default=500, help="timed updates per round and row")
     args = parser.parse_args(argv)

@@ -163,3 +163,24 @@ def test_ppo_update_benchmark_times_both_arms_with_and_without_the_speed_paths(m
     assert [(arm.strip(), int(members)) for arm, members, *_ in rows] == [("ppo", 1), ("ppo", 2), ("ppo_dg", 1), ("ppo_dg", 2)]
     assert all(float(share) > 0 for *_, share in rows)
     assert ppo.estimate_gae is losses.estimate_gae  # put back after each timed update
+
+
+def test_collection_benchmark_times_both_paths_on_both_tasks(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import collection
+
+    ratios = collection.main(["--members", "1", "3", "--rounds", "1", "--batches", "2"])
+    assert set(ratios) == {f"{task} {members}" for task in collection.TASKS for members in (1, 3)}
+    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "-v1" in line]
+    assert len(rows) == 4 and all(float(cell) > 0 for row in rows for cell in row[2:])
+
+
+def test_dqn_update_benchmark_puts_the_weight_gradient_back(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import dqn_update
+
+    from torchrl_delight.study import modules
+
+    medians = dqn_update.main(["--rows", "wgrad", "--rounds", "1", "--updates", "2"])
+    assert len([name for name in medians if " / " in name]) == 2 and all(value > 0 for value in medians.values())
+    assert modules.weight_gradient is not dqn_update.autograd_order

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from torchrl_delight.study.collectors.episodes import padded_horizon
-from torchrl_delight.study.modules import ROW_BLOCK, StackedMLP
+from torchrl_delight.study.modules import ROW_BLOCK, StackedMLP, row_blocks, stacked_linear
 from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads, clip_member_grad_norms
 
 POPULATIONS = (1, 3, 16)
@@ -74,3 +74,21 @@ def test_a_members_clipped_adam_steps_do_not_depend_on_its_neighbours():
     alone = adam_and_clip(1)
     for members in POPULATIONS[1:]:
         assert all(torch.equal(a, b) for a, b in zip(alone, adam_and_clip(members))), members
+
+
+@pytest.mark.parametrize("n_in, n_out", [(128, 2), (128, 6), (4, 128), (24, 12)])
+@pytest.mark.parametrize("rows", [1, 64, 192])
+def test_stacked_linear_gradients_are_autograds_own(n_in, n_out, rows):
+    # Its own backward sums the weight gradient in another order (and in row blocks): the same
+    # numbers to rounding, and bitwise for two outputs, where both orders add the same terms.
+    generator = torch.Generator().manual_seed(rows)
+    x = torch.randn(3, rows, n_in, generator=generator, requires_grad=True)
+    weight = torch.randn(3, n_out, n_in, generator=generator, requires_grad=True)
+    bias = torch.randn(3, 1, n_out, generator=generator, requires_grad=True)
+    upstream = torch.randn(3, rows, n_out, generator=generator)
+    ours = torch.autograd.grad((stacked_linear(x, weight, bias) * upstream).sum(), (x, weight, bias))
+    reference = torch.autograd.grad((torch.baddbmm(bias, x, weight.mT) * upstream).sum(), (x, weight, bias))
+    for a, b in zip(ours, reference):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+    if n_out == 2 and row_blocks(rows) == 1:
+        assert all(torch.equal(a, b) for a, b in zip(ours, reference))

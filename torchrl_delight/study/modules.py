@@ -101,6 +101,8 @@ class StackedMLP(nn.Module):
             out += bias2
             return out
 
+        # The same weights in this module's layout, for a compiled consumer (collectors/compiled.py).
+        act.numpy_weights = tuple(p.detach().numpy() for p in (self.weight1, self.bias1, self.weight2, self.bias2))
         return act
 
 
@@ -118,20 +120,43 @@ def stacked_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) ->
     batch's rows, is blocked by the kernel according to the whole batch's length (so on
     batches longer than :data:`ROW_BLOCK` rows it is summed in blocks of that many, each
     block's sum autograd's own for a batch of one block, zero blocks adding nothing).
+    A layer with fewer outputs than inputs (the study's last layers) takes its weight
+    gradient as ``grad^T x`` rather than autograd's ``(x^T grad)^T``: the same sums, of
+    which the CPU's matrix kernel computes a product with a few-column result at a fraction
+    of its speed (:func:`weight_gradient`).
     """
     if weight.shape[1] == 1:
         weight = torch.cat([weight, torch.zeros_like(weight)], 1)
         bias = torch.cat([bias, torch.zeros_like(bias)], -1)
         return stacked_linear(x, weight, bias)[..., :1]
-    rows = x.shape[1]
-    if rows > ROW_BLOCK and rows % ROW_BLOCK == 0 and torch.is_grad_enabled() and weight.requires_grad:
-        return _RowBlockedLinear.apply(x, weight, bias)
+    if torch.is_grad_enabled() and weight.requires_grad:
+        narrow = weight.shape[1] < weight.shape[2]
+        if narrow or row_blocks(x.shape[1]) > 1:
+            return _StackedLinear.apply(x, weight, bias)
     return torch.baddbmm(bias, x, weight.mT)
 
 
-class _RowBlockedLinear(torch.autograd.Function):
-    """``baddbmm(bias, x, weight.mT)`` whose weight gradient sums the rows in blocks (:func:`stacked_linear`);
-    every other gradient as autograd's ``baddbmm`` computes it."""
+def row_blocks(rows: int) -> int:
+    """How many :data:`ROW_BLOCK`-row blocks a weight gradient over ``rows`` rows is summed in (1: unblocked)."""
+    return rows // ROW_BLOCK if rows > ROW_BLOCK and rows % ROW_BLOCK == 0 else 1
+
+
+def weight_gradient(x: torch.Tensor, grad: torch.Tensor) -> torch.Tensor:
+    """``grad_k^T x_k`` for each of a batch of ``[rows, in]`` inputs and ``[rows, out]`` output gradients,
+    ``[batch, out, in]``: the product taken so that its result has the longer rows.
+
+    The matrix kernel is several times slower on a product whose result has a few columns
+    (a 128-row, 2-column weight gradient from 64 samples: about 5x here, ``python
+    benchmarks/dqn_update.py``); for two outputs both orders give the same numbers.
+    """
+    if grad.shape[-1] < x.shape[-1]:
+        return grad.mT.bmm(x)
+    return x.mT.bmm(grad).mT
+
+
+class _StackedLinear(torch.autograd.Function):
+    """``baddbmm(bias, x, weight.mT)`` whose weight gradient sums the rows in blocks (:func:`stacked_linear`)
+    in the faster order (:func:`weight_gradient`); every other gradient as autograd's ``baddbmm`` computes it."""
 
     @staticmethod
     def forward(ctx, x, weight, bias):
@@ -143,10 +168,11 @@ class _RowBlockedLinear(torch.autograd.Function):
         x, weight = ctx.saved_tensors
         members, rows = x.shape[:2]
         grad_x = grad.bmm(weight) if ctx.needs_input_grad[0] else None
-        blocks = rows // ROW_BLOCK
-        # Each block's x^T grad, as autograd's baddbmm computes its whole batch's.
-        partial = x.reshape(members * blocks, ROW_BLOCK, -1).mT.bmm(grad.reshape(members * blocks, ROW_BLOCK, -1))
-        grad_weight = partial.reshape(members, blocks, *partial.shape[1:]).sum(1).mT
+        blocks = row_blocks(rows)
+        # Each block's sum, as autograd's baddbmm computes its whole batch's.
+        partial = weight_gradient(x.reshape(members * blocks, rows // blocks, -1),
+                                  grad.reshape(members * blocks, rows // blocks, -1))
+        grad_weight = partial if blocks == 1 else partial.reshape(members, blocks, *partial.shape[1:]).sum(1)
         grad_bias = grad.sum(1, keepdim=True) if ctx.needs_input_grad[2] else None
         return grad_x, grad_weight, grad_bias
 

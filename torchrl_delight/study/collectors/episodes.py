@@ -20,7 +20,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl_delight.study.collectors.actions import CategoricalActions, TanhNormalActions
 from torchrl_delight.study.collectors.common import EpisodeStats, episode_stats, seeded_torchrl_env
 from torchrl_delight.study.envs import shaped_reward
-from torchrl_delight.study.envs.slots import make_slots, slot_index
+from torchrl_delight.study.envs.slots import COMPILED_SLOTS, make_slots, slot_index
 from torchrl_delight.study.modules import ROW_BLOCK
 from torchrl_delight.study.replay import nested_tensordict
 
@@ -51,7 +51,7 @@ class MemberDraws:
     def take(self, members: np.ndarray, most: int) -> np.ndarray:
         """One draw for each entry of ``members`` (sorted), member k's in order; at most ``most`` per member."""
         if self._room < most:
-            self._refill()
+            self.refill()
         if most == 1:
             draws = self._draws[members, self._next[members]]
             self._next[members] += 1
@@ -63,10 +63,25 @@ class MemberDraws:
         self._room -= most
         return draws
 
-    def _refill(self) -> None:
+    @property
+    def table(self) -> np.ndarray:
+        """The ``[K, block]`` draws at hand: member k's next is ``table[k, cursor[k]]``."""
+        return self._draws
+
+    @property
+    def cursor(self) -> np.ndarray:
+        """Each member's next draw in :attr:`table`; a consumer that reads the table itself advances it."""
+        return self._next
+
+    def refill(self) -> None:
+        """Every member's unused draws moved to the front of its row, the rest of the row drawn afresh."""
         for k in range(len(self._rngs)):
             self._load(k, self._draws[k, self._next[k] :].copy())
         self._room = self._block
+
+    def invalidate(self) -> None:
+        """After a consumer advanced :attr:`cursor` itself: the next :meth:`take` refills first."""
+        self._room = 0
 
     def _load(self, k: int, pending: np.ndarray) -> None:
         rng, n = self._rngs[k], self._block - len(pending)
@@ -107,6 +122,12 @@ class FastEpisodeCollector:
     ``("collector", "mask")`` (false on padding, which TorchRL's losses skip).
     Actions are sampled (``actions``' most likely one if ``deterministic``): integer
     indices for a discrete task, ``[K, T, action_size]`` floats for a continuous one.
+
+    With ``compiled`` (the default), a batch on compiled slots (CartPole-v1, Acrobot-v1)
+    under a sampled softmax policy that exposes its weights (``StackedMLP.acting_forward()``)
+    and the task's own rewards is collected as one compiled call
+    (:mod:`~torchrl_delight.study.collectors.compiled`): the same batch as the step-by-step
+    loop, which every other batch takes (and every batch with ``compiled=False``).
     """
 
     def __init__(
@@ -118,12 +139,14 @@ class FastEpisodeCollector:
         reward_shaping: str = "none",
         deterministic: bool = False,
         actions: CategoricalActions | TanhNormalActions | None = None,
+        compiled: bool = True,
     ):
         self.deterministic = deterministic
         self.sampler = CategoricalActions() if actions is None else actions
         self.n_envs = n_envs
         n_slots = len(seeds) * n_envs
         self.envs = make_slots(env_id, n_slots)  # member k's environment i is slot k * n_envs + i
+        self._compiled = compiled_episodes(self.envs, policy, self.sampler, deterministic, reward_shaping) if compiled else None
         self.policy = policy
         self.reward_shaping = reward_shaping
         self._reset_seeds = [[seed + ENV_SEED_STRIDE * i for i in range(n_envs)] for seed in seeds]
@@ -144,6 +167,11 @@ class FastEpisodeCollector:
     def members(self) -> int:
         return len(self._reset_seeds)
 
+    @property
+    def compiled(self) -> bool:
+        """Whether batches are collected as one compiled call (else step by step)."""
+        return self._compiled is not None
+
     def collect(self, counts: list[int]) -> tuple[TensorDictBase, list[list[EpisodeStats]]]:
         """``counts[k]`` episodes of member ``k`` (0: it sits this batch out), and each member's episode stats."""
         counts = [_episode_count(n, self.n_envs, allow_zero=True) for n in counts]
@@ -151,9 +179,26 @@ class FastEpisodeCollector:
             raise ValueError(f"counts must give one number per member ({self.members}), got {len(counts)}")
         live = self._start_episodes(counts)  # the live episodes' slots, member by member
         lengths = np.zeros(self._obs.shape[1], dtype=np.int64)
-        shaping = self.reward_shaping
-        t = 0
-        n_slots = len(lengths)
+        if self._compiled is not None:
+            run_episodes, weights = self._compiled
+            run_episodes(self.envs, weights, self._draws, live, self.n_envs, self._obs, self._action,
+                         self._true_reward, self._terminated, self._truncated, lengths)
+        else:
+            self._step_episodes(live, lengths)
+        lengths = lengths.reshape(self.members, self.n_envs)
+        batch = self._as_tensordict(counts, lengths)
+        stats = [
+            [EpisodeStats(float(self._true_reward[:n, k * self.n_envs + i].sum()), float(self._reward[:n, k * self.n_envs + i].sum()), int(n))
+             for i, n in enumerate(lengths[k, : counts[k]])]
+            for k in range(self.members)
+        ]
+        for k, n in enumerate(counts):
+            self._episodes_started[k] += n
+        return batch, stats
+
+    def _step_episodes(self, live: np.ndarray, lengths: np.ndarray) -> None:
+        """Step the ``live`` slots' episodes to their ends, one policy call and one environment call a step."""
+        shaping, n_slots, t = self.reward_shaping, len(lengths), 0
         with torch.no_grad():
             while len(live):
                 actions = self._actions(self._obs[t], live)
@@ -170,16 +215,6 @@ class FastEpisodeCollector:
                 ended = terminated | truncated
                 if ended.any():
                     live = live[~ended]
-        lengths = lengths.reshape(self.members, self.n_envs)
-        batch = self._as_tensordict(counts, lengths)
-        stats = [
-            [EpisodeStats(float(self._true_reward[:n, k * self.n_envs + i].sum()), float(self._reward[:n, k * self.n_envs + i].sum()), int(n))
-             for i, n in enumerate(lengths[k, : counts[k]])]
-            for k in range(self.members)
-        ]
-        for k, n in enumerate(counts):
-            self._episodes_started[k] += n
-        return batch, stats
 
     def _start_episodes(self, counts: list[int]) -> np.ndarray:
         n_envs = self.n_envs
@@ -269,6 +304,17 @@ class FastEpisodeCollector:
 
     def close(self) -> None:
         self.envs.close()
+
+
+def compiled_episodes(envs, policy, sampler, deterministic: bool, reward_shaping: str):
+    """``(run_episodes, weights)`` where a batch can be collected as one compiled call
+    (:mod:`~torchrl_delight.study.collectors.compiled`, imported only for compiled slots); None otherwise."""
+    if not isinstance(envs, COMPILED_SLOTS):
+        return None
+    from torchrl_delight.study.collectors.compiled import compiled_policy, run_episodes
+
+    weights = compiled_policy(envs, policy, sampler, deterministic, reward_shaping)
+    return None if weights is None else (run_episodes, weights)
 
 
 def _episode_count(n_episodes: int | None, most: int, allow_zero: bool = False) -> int:

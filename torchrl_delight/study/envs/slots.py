@@ -289,6 +289,10 @@ def _acrobot_step(state, steps, slots, actions, max_steps, two, obs, reward, ter
         truncated[j] = steps[s] >= max_steps
 
 
+# The slot kinds whose dynamics are compiled (a collector may run whole episodes of them compiled).
+COMPILED_SLOTS = (CartPoleSlots, AcrobotSlots)
+
+
 def make_slots(env_id: str, n_slots: int):
     """``n_slots`` environments of ``env_id``, stepped the cheapest way available."""
     if env_id == "CartPole-v1":
