@@ -9,13 +9,13 @@ Gymnasium's); one Gymnasium environment per slot for the other tasks.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from torchrl_delight.study.jit import compiled
 from torchrl_delight.study.envs.tasks import (
     env_episode_state, env_rng_state, make_gym_env, set_env_episode_state, set_env_rng_state,
 )
@@ -162,19 +162,6 @@ def _cartpole_step(state, steps, slots, actions, max_steps, obs, terminated, tru
         obs[j, 0], obs[j, 1], obs[j, 2], obs[j, 3] = x, x_dot, theta, theta_dot
         terminated[j] = abs(x) > X_LIMIT or abs(theta) > THETA_LIMIT
         truncated[j] = steps[s] >= max_steps
-
-
-@functools.cache
-def compiled(step, signature: str):
-    """``step`` compiled by Numba for its one signature (C-contiguous arrays), kept in Numba's on-disk cache.
-
-    Numba is imported here, not at the top: only runs that step compiled slots pay
-    for loading it. Compiled without fast-math: no operation is reassociated, fused
-    or approximated, so the float64 results are those of the same operations in Python.
-    """
-    import numba
-
-    return numba.njit(signature, cache=True)(step)
 
 
 class AcrobotSlots:

@@ -25,6 +25,7 @@ from torchrl.objectives.value import GAE, TD0Estimator, TD1Estimator
 
 from torchrl_delight import DelightDQNLoss, DelightReinforceLoss
 from torchrl_delight.study.config import surprisal_clip
+from torchrl_delight.study.jit import compiled
 from torchrl_delight.study.modules import StackedMLP, distribution_inputs, q_module
 
 
@@ -94,15 +95,30 @@ def td1_returns(
     cut = done_a * (1.0 - terminated_a)  # episode ended without terminating: bootstrap V(s')
     bias = reward_a + discount * cut * next_a
     carry = discount * (1.0 - cut)
-    out = np.zeros_like(reward_a)
     # Past the last step that does not terminate, every return is its reward alone.
     live = np.flatnonzero(terminated_a.reshape(terminated_a.shape[0], -1).min(axis=1) < 1)
     last = int(live[-1]) + 1 if len(live) else 0
-    out[last:] = reward_a[last:]
-    following = out[last] if last < len(out) else next_a[-1]
-    for t in range(last - 1, -1, -1):
-        following = out[t] = bias[t] + carry[t] * following
+    out = reverse_recursion(bias[:last], carry[:last], reward_a[last] if last < len(reward_a) else next_a[-1])
+    out = np.concatenate([out, reward_a[last:]])
     return torch.from_numpy(np.moveaxis(out, 0, time_dim)).to(device=reward.device, dtype=reward.dtype)
+
+
+def reverse_recursion(bias: np.ndarray, carry: np.ndarray, following: np.ndarray) -> np.ndarray:
+    """``x_t = bias_t + carry_t x_{t+1}`` backwards along the first axis of ``[T, ...]`` arrays, from
+    ``x_T = following``: TD(1)'s and GAE's recursion, each step the same float operations as
+    NumPy's, in one compiled loop (a loop of NumPy calls costs a few microseconds a step)."""
+    shape, width = bias.shape, int(np.prod(bias.shape[1:]))
+    bias, carry = (np.ascontiguousarray(a).reshape(len(a), width) for a in (bias, carry))
+    out = np.empty_like(bias)
+    compiled(_reverse_recursion)(bias, carry, np.array(following, dtype=bias.dtype).reshape(-1), out)
+    return out.reshape(shape)
+
+
+def _reverse_recursion(bias, carry, following, out):
+    for t in range(bias.shape[0] - 1, -1, -1):
+        for i in range(bias.shape[1]):
+            following[i] = bias[t, i] + carry[t, i] * following[i]
+            out[t, i] = following[i]
 
 
 def gae_advantages(
@@ -118,8 +134,8 @@ def gae_advantages(
 
     ``A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}``, ``delta_t = r_t + gamma (1 -
     terminated_t) V(s'_t) - V(s_t)``, with TorchRL's float32 operations in its order: the
-    same numbers, from a loop over time in NumPy instead of one of torch calls (a
-    2,048-step rollout: about 60 ms a call there, a few here).
+    same numbers, from one compiled loop over time (:func:`reverse_recursion`) instead of one
+    of torch calls (a 2,048-step rollout: about 60 ms a call there).
 
     Examples:
         >>> import torch
@@ -133,10 +149,7 @@ def gae_advantages(
     discount = lmbda * gamma * (~done).int()
     delta_t = np.moveaxis(delta.detach().numpy(), -2, 0)
     discount_t = np.moveaxis(discount.detach().numpy(), -2, 0)
-    advantage_t = np.empty_like(delta_t)
-    following = np.zeros_like(delta_t[0])
-    for t in range(len(delta_t) - 1, -1, -1):
-        following = advantage_t[t] = delta_t[t] + following * discount_t[t]
+    advantage_t = reverse_recursion(delta_t, discount_t, np.zeros_like(delta_t[0]))
     advantage = torch.from_numpy(np.moveaxis(advantage_t, 0, -2))
     return advantage, advantage + value
 
