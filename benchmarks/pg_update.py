@@ -15,7 +15,9 @@ medians in microseconds per update (and per member) and the study loss's time as
 share of the library loss's (the median of the rounds' ratios). ``--pieces`` adds the
 study loss with one speed path each put back to the library's way: the policy through
 the actor's TensorDict call, ``V(s)`` not reused (the critic called again for its loss),
-the critic's loss through ``ReinforceLoss.loss_critic``, TD(1) through TorchRL's estimator.
+the critic's loss through ``ReinforceLoss.loss_critic``, TD(1) through TorchRL's estimator,
+TD(1)'s recursion as a loop of NumPy calls over time (not one compiled loop), and (not a
+loss class) the stacked layers' weight gradients in autograd's order for every layer.
 """
 
 from __future__ import annotations
@@ -30,12 +32,15 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("RL_WARNINGS", "False")
 
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torchrl.objectives import ValueEstimators  # noqa: E402
 
 from torchrl_delight import DelightReinforceLoss  # noqa: E402
 from torchrl_delight.study.collectors import FastEpisodeCollector  # noqa: E402
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy  # noqa: E402
+from torchrl_delight.study import modules  # noqa: E402
+from torchrl_delight.study.trainers import losses  # noqa: E402
 from torchrl_delight.study.trainers.losses import StudyReinforceLoss  # noqa: E402
 from torchrl_delight.study.trainers.optim import MemberAdam, clear_grads  # noqa: E402
 
@@ -61,19 +66,43 @@ class EstimatorTD1(StudyReinforceLoss):
     estimate_advantage = DelightReinforceLoss.estimate_advantage
 
 
+def numpy_recursion(bias, carry, following):
+    """``losses.reverse_recursion`` as a loop of NumPy calls over time."""
+    out = np.empty_like(bias)
+    for t in range(len(bias) - 1, -1, -1):
+        following = out[t] = bias[t] + carry[t] * following
+    return out
+
+
+def autograd_order(x, grad):
+    """``modules.weight_gradient`` in autograd's order, ``(x^T grad)^T``, for every layer."""
+    return x.mT.bmm(grad).mT
+
+
+class NumpyLoopTD1(StudyReinforceLoss):
+    def estimate_advantage(self, tensordict):
+        compiled, losses.reverse_recursion = losses.reverse_recursion, numpy_recursion
+        try:
+            return super().estimate_advantage(tensordict)
+        finally:
+            losses.reverse_recursion = compiled
+
+
 PIECES = {
     "policy via TensorDict": LibraryPolicy,
     "V(s) not reused": NoValueReuse,
     "ReinforceLoss.loss_critic": LibraryCriticLoss,
     "TD(1) via estimator": EstimatorTD1,
+    "TD(1) recursion in NumPy": NumpyLoopTD1,
 }
 
 HIDDEN, GAMMA = 128, 0.99
 CARTPOLE = {"observation_size": 4, "n_actions": 2}
 
 
-def update_step(loss_class, members: int, envs: int):
-    """train.py's DPG update of ``members`` runs with ``loss_class``, on one collected batch; and that batch's shape."""
+def update_step(loss_class, members: int, envs: int, weight_gradient=None):
+    """train.py's DPG update of ``members`` runs with ``loss_class`` (and the stacked layers' weight gradients
+    taken by ``weight_gradient``, where given), on one collected batch; and that batch's shape."""
     seeds = list(range(members))
     actor = make_policy(CARTPOLE, HIDDEN, seeds)
     critic = make_critic(4, HIDDEN, seeds)
@@ -88,6 +117,15 @@ def update_step(loss_class, members: int, envs: int):
     collector.close()
 
     def step():
+        if weight_gradient is not None:
+            taken, modules.weight_gradient = modules.weight_gradient, weight_gradient
+            try:
+                return update()
+            finally:
+                modules.weight_gradient = taken
+        return update()
+
+    def update():
         out = loss(batch.clone(False))
         clear_grads(optimizer)
         (out["loss_actor"].sum() + out["loss_value"].sum()).backward()
@@ -128,12 +166,15 @@ def main(argv=None) -> dict:
         for name, loss_class in classes.items():
             torch.manual_seed(0)
             steps[name], shape = update_step(loss_class, members, args.envs)
+        if args.pieces:
+            torch.manual_seed(0)
+            steps["weight gradients in autograd's order"], _ = update_step(StudyReinforceLoss, members, args.envs, autograd_order)
         samples = measure(steps, args.rounds, args.updates)
         medians = {name: statistics.median(values) for name, values in samples.items()}
         print(f"K={members}, batch {list(shape)}:")
         for name, median in list(medians.items()):
             ratios = [value / lib for value, lib in zip(samples[name], samples["library"])]
-            print(f"  {name:26s} {median:8.0f} us/update  {median / members:8.0f} us/member  "
+            print(f"  {name:36s} {median:8.0f} us/update  {median / members:8.0f} us/member  "
                   f"x{statistics.median(ratios):.2f} of the library loss (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
             medians[f"{name} / library"] = statistics.median(ratios)
         results[members] = {**medians, "shape": shape}

@@ -184,3 +184,17 @@ def test_dqn_update_benchmark_puts_the_weight_gradient_back(monkeypatch, capsys)
     medians = dqn_update.main(["--rows", "wgrad", "--rounds", "1", "--updates", "2"])
     assert len([name for name in medians if " / " in name]) == 2 and all(value > 0 for value in medians.values())
     assert modules.weight_gradient is not dqn_update.autograd_order
+
+
+def test_pg_update_benchmark_times_every_piece_and_puts_the_study_code_back(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import pg_update
+
+    from torchrl_delight.study import modules
+    from torchrl_delight.study.trainers import losses
+
+    recursion, weight_gradient = losses.reverse_recursion, modules.weight_gradient
+    results = pg_update.main(["--members", "2", "--envs", "2", "--rounds", "1", "--updates", "2", "--pieces"])
+    rows = {name for name in results[2] if not name.endswith(" / library") and name != "shape"}
+    assert rows == {"library", "study", *pg_update.PIECES, "weight gradients in autograd's order"}
+    assert losses.reverse_recursion is recursion and modules.weight_gradient is weight_gradient
