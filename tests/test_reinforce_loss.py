@@ -458,3 +458,19 @@ def test_the_study_loss_calls_its_networks_with_their_own_parameters():
     actor, value = study_networks("discrete", 1)
     with pytest.raises(ValueError, match="pass functional=False"):
         StudyReinforceLoss(actor, value)
+
+
+@pytest.mark.parametrize("shape", [(3, 40, 1), (1, 7, 1), (2, 1, 1)])
+def test_the_study_td1_returns_are_torchrls_on_terminated_and_truncated_episodes(shape):
+    # The study's direct TD(1) (one compiled backward loop) against TorchRL's own estimate.
+    from torchrl.objectives.value.functional import vec_td1_return_estimate
+
+    from torchrl_delight.study.trainers.losses import td1_returns
+
+    generator = torch.Generator().manual_seed(shape[1])
+    reward, next_value = torch.randn(shape, generator=generator), torch.randn(shape, generator=generator)
+    done = torch.rand(shape, generator=generator) < 0.15
+    terminated = done & (torch.rand(shape, generator=generator) < 0.5)  # the rest are truncations
+    ours = td1_returns(reward, next_value, done, terminated, 0.9, time_dim=-2)
+    theirs = vec_td1_return_estimate(0.9, next_value, reward, done, terminated, time_dim=-2)
+    torch.testing.assert_close(ours, theirs, rtol=1e-5, atol=1e-5)

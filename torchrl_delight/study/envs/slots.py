@@ -15,10 +15,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from torchrl_delight.study.jit import compiled
 from torchrl_delight.study.envs.tasks import (
     env_episode_state, env_rng_state, make_gym_env, set_env_episode_state, set_env_rng_state,
 )
+from torchrl_delight.study.jit import compiled
 
 
 def slot_index(slots: np.ndarray, n_slots: int) -> np.ndarray | slice:
