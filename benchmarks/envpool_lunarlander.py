@@ -5,9 +5,9 @@
 
 Prints, for seeds 0-2, both first observations and the largest observation difference
 over 20 steps of the same random actions; then microseconds per env-step of N LunarLanders:
-EnvPool's one call for all N (one worker thread: a process per core, as the study runs) against N Gymnasium environments stepped one after another
-(as the study's collectors step them), the median of 5 repeats of 500 steps (reset when
-an episode ends).
+EnvPool's one call for all N (one worker thread: a process per core, as the study runs)
+against N Gymnasium environments stepped one after another (as the study's collectors step
+them), the median of 5 repeats of 500 steps (reset when an episode ends).
 """
 
 from __future__ import annotations
