@@ -36,7 +36,7 @@ import population  # noqa: E402
 from throughput import job_config, pipeline  # noqa: E402
 from torchrl_delight.study import collectors, replay, runlog  # noqa: E402
 from torchrl_delight.study.app import run_population  # noqa: E402
-from torchrl_delight.study.collectors import episodes  # noqa: E402
+from torchrl_delight.study.collectors import compiled, episodes  # noqa: E402
 from torchrl_delight.study.envs import slots  # noqa: E402
 from torchrl_delight.study.trainers import losses, optim  # noqa: E402
 
@@ -64,6 +64,8 @@ def instrument() -> None:
     timed(slots.CartPoleSlots, "step", "env.step (CartPole slots, compiled dynamics)")
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
+    # CartPole's and Acrobot's policy-gradient episodes: one compiled call a batch (collectors/compiled.py)
+    timed(compiled, "run_episodes", "whole episodes, compiled (policy, draws, env, writes)")
     timed(replay.TransitionBuffer, "add_steps", "replay add")
     timed(replay.TransitionBuffer, "sample", "replay sample (TensorDict batch)")
     timed(losses.StudyReinforceLoss, "forward", "loss forward")  # the library's forward, as train.py's losses run it
