@@ -65,7 +65,7 @@ def instrument() -> None:
     timed(collectors.EpsilonGreedy, "__call__", "acting (Q forward, epsilon-greedy)")
     timed(episodes, "nested_tensordict", "building the episode TensorDict")
     # CartPole's and Acrobot's policy-gradient episodes: one compiled call a batch (collectors/compiled.py)
-    timed(compiled, "run_episodes", "whole episodes, compiled (policy, draws, env, writes)")
+    timed(compiled, "run_episodes", "episodes, compiled (policy, env, writes)")
     timed(replay.TransitionBuffer, "add_steps", "replay add")
     timed(replay.TransitionBuffer, "sample", "replay sample (TensorDict batch)")
     timed(losses.StudyReinforceLoss, "forward", "loss forward")  # the library's forward, as train.py's losses run it

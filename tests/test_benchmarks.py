@@ -117,7 +117,7 @@ def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
     assert result.returncode == 0, result.stderr
     pg, dqn = result.stdout.split("method=delight_dqn")
     # CartPole's episodes are collected by one compiled call (its policy, draws, dynamics and writes)
-    for label in ("whole episodes, compiled (policy, draws, env, writes)", "loss forward", "backward", "Adam step"):
+    for label in ("episodes, compiled (policy, env, writes)", "loss forward", "backward", "Adam step"):
         assert label in pg
     for label in ("acting (Q forward, epsilon-greedy)", "replay add"):
         assert label in dqn
@@ -134,7 +134,7 @@ def test_profile_steps_times_a_population_group_and_its_first_member_alone():
     reports = [block for block in result.stdout.split("\n\n") if block.startswith("method=dpg episodes=3,")]
     group, alone = (block.split("\n") for block in reports)
     assert group[0].count("seed=") == 8 and "us/round" in group[1]
-    assert any(line.startswith("whole episodes, compiled") for line in group)
+    assert any(line.startswith("episodes, compiled") for line in group)
     assert alone[0].count("seed=") == 1 and "us/step" in alone[1]
     # A group's rounds: at least its longest member's steps, at most all its members' steps.
     calls = int(group[0].split(" env-step calls")[0].split()[-1])
