@@ -116,7 +116,8 @@ def test_profile_steps_times_every_component_of_a_pg_and_a_dqn_run():
     result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert result.returncode == 0, result.stderr
     pg, dqn = result.stdout.split("method=delight_dqn")
-    for label in ("policy forward (logits, NumPy)", "loss forward", "backward", "Adam step"):
+    # CartPole's episodes are collected by one compiled call (its policy, draws, dynamics and writes)
+    for label in ("episodes, compiled (policy, env, writes)", "loss forward", "backward", "Adam step"):
         assert label in pg
     for label in ("acting (Q forward, epsilon-greedy)", "replay add"):
         assert label in dqn
@@ -133,7 +134,7 @@ def test_profile_steps_times_a_population_group_and_its_first_member_alone():
     reports = [block for block in result.stdout.split("\n\n") if block.startswith("method=dpg episodes=3,")]
     group, alone = (block.split("\n") for block in reports)
     assert group[0].count("seed=") == 8 and "us/round" in group[1]
-    assert any(line.startswith("policy forward (logits, NumPy)") for line in group)
+    assert any(line.startswith("episodes, compiled") for line in group)
     assert alone[0].count("seed=") == 1 and "us/step" in alone[1]
     # A group's rounds: at least its longest member's steps, at most all its members' steps.
     calls = int(group[0].split(" env-step calls")[0].split()[-1])
@@ -163,3 +164,38 @@ def test_ppo_update_benchmark_times_both_arms_with_and_without_the_speed_paths(m
     assert [(arm.strip(), int(members)) for arm, members, *_ in rows] == [("ppo", 1), ("ppo", 2), ("ppo_dg", 1), ("ppo_dg", 2)]
     assert all(float(share) > 0 for *_, share in rows)
     assert ppo.estimate_gae is losses.estimate_gae  # put back after each timed update
+
+
+def test_collection_benchmark_times_both_paths_on_both_tasks(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import collection
+
+    ratios = collection.main(["--members", "1", "3", "--rounds", "1", "--batches", "2"])
+    assert set(ratios) == {f"{task} {members}" for task in collection.TASKS for members in (1, 3)}
+    rows = [line.split("|")[1:-1] for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "-v1" in line]
+    assert len(rows) == 4 and all(float(cell) > 0 for row in rows for cell in row[2:])
+
+
+def test_dqn_update_benchmark_puts_the_weight_gradient_back(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import dqn_update
+
+    from torchrl_delight.study import modules
+
+    medians = dqn_update.main(["--rows", "wgrad", "--rounds", "1", "--updates", "2"])
+    assert len([name for name in medians if " / " in name]) == 2 and all(value > 0 for value in medians.values())
+    assert modules.weight_gradient is not dqn_update.autograd_order
+
+
+def test_pg_update_benchmark_times_every_piece_and_puts_the_study_code_back(monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import pg_update
+
+    from torchrl_delight.study import modules
+    from torchrl_delight.study.trainers import losses
+
+    recursion, weight_gradient = losses.reverse_recursion, modules.weight_gradient
+    results = pg_update.main(["--members", "2", "--envs", "2", "--rounds", "1", "--updates", "2", "--pieces"])
+    rows = {name for name in results[2] if not name.endswith(" / library") and name != "shape"}
+    assert rows == {"library", "study", *pg_update.PIECES, "weight gradients in autograd's order"}
+    assert losses.reverse_recursion is recursion and modules.weight_gradient is weight_gradient

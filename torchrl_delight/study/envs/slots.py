@@ -9,7 +9,6 @@ Gymnasium's); one Gymnasium environment per slot for the other tasks.
 
 from __future__ import annotations
 
-import functools
 import math
 
 import gymnasium as gym
@@ -19,6 +18,7 @@ from gymnasium.utils import seeding
 from torchrl_delight.study.envs.tasks import (
     env_episode_state, env_rng_state, make_gym_env, set_env_episode_state, set_env_rng_state,
 )
+from torchrl_delight.study.jit import compiled
 
 
 def slot_index(slots: np.ndarray, n_slots: int) -> np.ndarray | slice:
@@ -164,19 +164,6 @@ def _cartpole_step(state, steps, slots, actions, max_steps, obs, terminated, tru
         truncated[j] = steps[s] >= max_steps
 
 
-@functools.cache
-def compiled(step, signature: str):
-    """``step`` compiled by Numba for its one signature (C-contiguous arrays), kept in Numba's on-disk cache.
-
-    Numba is imported here, not at the top: only runs that step compiled slots pay
-    for loading it. Compiled without fast-math: no operation is reassociated, fused
-    or approximated, so the float64 results are those of the same operations in Python.
-    """
-    import numba
-
-    return numba.njit(signature, cache=True)(step)
-
-
 class AcrobotSlots:
     """Acrobot-v1 slots stepped by one compiled loop over the stepped slots (Numba).
 
@@ -287,6 +274,10 @@ def _acrobot_step(state, steps, slots, actions, max_steps, two, obs, reward, ter
         terminated[j] = -math.cos(y[0]) - math.cos(y[1] + y[0]) > 1.0
         reward[j] = 0.0 if terminated[j] else -1.0
         truncated[j] = steps[s] >= max_steps
+
+
+# The slot kinds whose dynamics are compiled (a collector may run whole episodes of them compiled).
+COMPILED_SLOTS = (CartPoleSlots, AcrobotSlots)
 
 
 def make_slots(env_id: str, n_slots: int):
