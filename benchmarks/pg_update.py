@@ -29,13 +29,14 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1]), str(Path(__file__).resolve().parent)]
 os.environ.setdefault("RL_WARNINGS", "False")
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from torchrl.objectives import ValueEstimators  # noqa: E402
 
+from dqn_update import autograd_order  # noqa: E402  (the same weight-gradient order as its DQN row)
 from torchrl_delight import DelightReinforceLoss  # noqa: E402
 from torchrl_delight.study.collectors import FastEpisodeCollector  # noqa: E402
 from torchrl_delight.study.modules import acting_policy, make_critic, make_policy  # noqa: E402
@@ -72,11 +73,6 @@ def numpy_recursion(bias, carry, following):
     for t in range(len(bias) - 1, -1, -1):
         following = out[t] = bias[t] + carry[t] * following
     return out
-
-
-def autograd_order(x, grad):
-    """``modules.weight_gradient`` in autograd's order, ``(x^T grad)^T``, for every layer."""
-    return x.mT.bmm(grad).mT
 
 
 class NumpyLoopTD1(StudyReinforceLoss):
