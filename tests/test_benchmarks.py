@@ -199,3 +199,29 @@ def test_pg_update_benchmark_times_every_piece_and_puts_the_study_code_back(monk
     rows = {name for name in results[2] if not name.endswith(" / library") and name != "shape"}
     assert rows == {"library", "study", *pg_update.PIECES, "weight gradients in autograd's order"}
     assert losses.reverse_recursion is recursion and modules.weight_gradient is weight_gradient
+
+
+@pytest.mark.slow  # two whole sweeps
+def test_presets_benchmark_times_a_slice_from_both_checkouts(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import presets
+
+    monkeypatch.setattr(presets, "SLICES", {"study": ["+cell=cartpole-dpg,cartpole-reinforce", "seed=0", "episodes=2"]})
+    out = tmp_path / "presets.json"
+    results = presets.main(["--baseline", str(ROOT), "--out", str(out)])
+    assert json.loads(out.read_text()) == results
+    samples = results["study"]["samples"]
+    # Both sides ran the same slice: one run per cell, the same command, the same env steps.
+    assert [s["runs"] for s in samples["ours"] + samples["baseline"]] == [2, 2]
+    assert samples["ours"][0]["env_steps"] == samples["baseline"][0]["env_steps"] > 0
+    assert results["study"]["ratio"] == pytest.approx(samples["ours"][0]["seconds"] / samples["baseline"][0]["seconds"])
+    assert "| study: `+cell=cartpole-dpg,cartpole-reinforce seed=0 episodes=2` |" in capsys.readouterr().out
+
+
+def test_presets_benchmark_refuses_a_baseline_that_is_not_a_checkout(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import presets
+
+    with pytest.raises(SystemExit):
+        presets.main(["--baseline", str(tmp_path)])
+    assert f"--baseline {tmp_path}: no train.py there" in capsys.readouterr().err

@@ -1,0 +1,92 @@
+"""Whole-command time of a slice of each study preset: this checkout against another one.
+
+    git worktree add /tmp/baseline 2fef5a3                        # the checkout to compare with
+    python benchmarks/presets.py --baseline /tmp/baseline         # every preset's slice, 1 round
+    python benchmarks/presets.py --baseline /tmp/baseline --preset dqn_study --repeats 2
+
+A whole preset is hundreds of runs and hours of both cores, so each preset is timed on a
+slice of its own grid (``SLICES``): the preset's command with fewer seeds and a smaller
+budget, which keeps its tasks, methods, arms, population sizes and 2 joblib workers. Each
+round runs the slice's whole ``python train.py -m +experiment=<preset> ...`` once from
+this checkout and once from the baseline's (its own ``train.py`` and package, through
+``PYTHONPATH``, in the same Python environment), the order flipped every round, each into
+a fresh sweep directory. Figures are medians; the ratio is ours over the baseline's time.
+Beside each time: the runs finished and their env steps, to show that both sides trained
+the same slice. Results go to ``benchmarks/presets.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+# Per preset: the overrides that cut its grid to a slice (every task of the preset but
+# the study's DQN cells, whose MountainCar runs the dqn_study slice stands in for).
+SLICES = {
+    "study": ["+cell=cartpole-dpg,cartpole-reinforce,lunarlander-dpg,lunarlander-reinforce,acrobot-dpg,"
+              "acrobot-reinforce,mountaincar-dpg-speed,mountaincar-reinforce-speed", "seed=0,1", "episodes=200"],
+    "eta_sweep": ["seed=0,1", "method.normalize_advantage=true", "episodes=200"],
+    "relative_temperature": ["seed=0,1", "method.normalize_advantage=false", "episodes=200"],
+    "dqn_study": ["seed=0,1", "episodes=80"],
+    "continuous": ["seed=0", "env_steps=20000"],
+}
+
+
+def sweep(tree: Path, preset: str, overrides: list[str]) -> dict:
+    """One whole command from ``tree``: its seconds, runs finished and their env steps."""
+    with tempfile.TemporaryDirectory() as sweep_dir:
+        command = [sys.executable, str(tree / "train.py"), "-m", f"+experiment={preset}", *overrides,
+                   f"hydra.sweep.dir={sweep_dir}"]
+        environment = {**os.environ, "RL_WARNINGS": "False", "PYTHONPATH": str(tree)}
+        start = time.perf_counter()
+        subprocess.run(command, check=True, capture_output=True, cwd=tree, env=environment)
+        elapsed = time.perf_counter() - start
+        summaries = [json.loads(path.read_text()) for path in Path(sweep_dir).rglob("summary.json")]
+    return {"seconds": elapsed, "runs": len(summaries), "env_steps": sum(s["env_steps"] for s in summaries)}
+
+
+def run_preset(preset: str, baseline: Path, repeats: int) -> dict:
+    sides = {"ours": ROOT, "baseline": baseline}
+    samples: dict[str, list[dict]] = {side: [] for side in sides}
+    for round_ in range(repeats):
+        for side in sides if round_ % 2 == 0 else reversed(sides):
+            samples[side].append(sample := sweep(sides[side], preset, SLICES[preset]))
+            print(f"{preset} round {round_ + 1}: {side} {sample['seconds']:.1f} s, {sample['runs']} runs, "
+                  f"{sample['env_steps']:,} env steps", flush=True)
+    medians = {side: statistics.median(s["seconds"] for s in values) for side, values in samples.items()}
+    return {"overrides": SLICES[preset], "samples": samples, **{f"{side}_seconds": m for side, m in medians.items()},
+            "ratio": medians["ours"] / medians["baseline"]}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", type=Path, required=True, help="the other checkout's root (holding train.py)")
+    parser.add_argument("--preset", choices=[*SLICES, "all"], default="all")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=HERE / "presets.json")
+    args = parser.parse_args(argv)
+    if not (args.baseline / "train.py").is_file():
+        parser.error(f"--baseline {args.baseline}: no train.py there; give the root of a checkout")
+    baseline = args.baseline.resolve()
+    results = json.loads(args.out.read_text()) if args.out.exists() else {}
+    for preset in SLICES if args.preset == "all" else [args.preset]:
+        results[preset] = {"baseline": str(baseline), **run_preset(preset, baseline, args.repeats)}
+        args.out.write_text(json.dumps(results, indent=2) + "\n")  # each preset as it finishes
+    print(f"\n| preset, slice ({args.repeats} rounds) | ours, s | baseline, s | ours / baseline |\n|---|---|---|---|")
+    for preset, result in results.items():
+        print(f"| {preset}: `{' '.join(result['overrides'])}` | {result['ours_seconds']:.1f} "
+              f"| {result['baseline_seconds']:.1f} | {result['ratio']:.2f} |")
+    return results
+
+
+if __name__ == "__main__":
+    main()
