@@ -5,8 +5,8 @@
     python benchmarks/presets.py --baseline /tmp/baseline --preset dqn_study --repeats 2
 
 A whole preset is hundreds of runs and hours of both cores, so each preset is timed on a
-slice of its own grid (``SLICES``): the preset's command with fewer seeds and a smaller
-budget, which keeps its tasks, methods, arms, population sizes and 2 joblib workers. Each
+slice of its own grid (``SLICES``): the preset's command on one seed and fewer tasks, with its
+runs' full budgets, methods, arms, population sizes and 2 joblib workers. Each
 round runs the slice's whole ``python train.py -m +experiment=<preset> ...`` once from
 this checkout and once from the baseline's (its own ``train.py`` and package, through
 ``PYTHONPATH``, in the same Python environment), the order flipped every round, each into
@@ -29,15 +29,15 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-# Per preset: the overrides that cut its grid to a slice (every task of the preset but
-# the study's DQN cells, whose MountainCar runs the dqn_study slice stands in for).
+# Per preset: the overrides that cut its grid to a slice, one seed and fewer tasks, every run
+# at its full budget (a run's late, long episodes are where a preset's time goes).
 SLICES = {
-    "study": ["+cell=cartpole-dpg,cartpole-reinforce,lunarlander-dpg,lunarlander-reinforce,acrobot-dpg,"
-              "acrobot-reinforce,mountaincar-dpg-speed,mountaincar-reinforce-speed", "seed=0,1", "episodes=200"],
-    "eta_sweep": ["seed=0,1", "method.normalize_advantage=true", "episodes=200"],
-    "relative_temperature": ["seed=0,1", "method.normalize_advantage=false", "episodes=200"],
-    "dqn_study": ["seed=0,1", "episodes=80"],
-    "continuous": ["seed=0", "env_steps=20000"],
+    "study": ["+cell=cartpole-dpg,cartpole-reinforce,acrobot-dpg,acrobot-reinforce,lunarlander-dpg,"
+              "lunarlander-reinforce", "seed=0"],
+    "eta_sweep": ["env=cartpole,acrobot", "seed=0", "method.normalize_advantage=true"],
+    "relative_temperature": ["env=cartpole,acrobot", "seed=0", "method.normalize_advantage=false"],
+    "dqn_study": ["+cell=cartpole-delight_dqn,cartpole-dqn,acrobot-delight_dqn,acrobot-dqn", "seed=0"],
+    "continuous": ["env=pendulum,inverted_pendulum", "seed=0"],
 }
 
 
