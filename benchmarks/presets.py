@@ -76,13 +76,17 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if not (args.baseline / "train.py").is_file():
         parser.error(f"--baseline {args.baseline}: no train.py there; give the root of a checkout")
+    if args.repeats < 1:
+        parser.error(f"--repeats {args.repeats}: give 1 or more rounds")
     baseline = args.baseline.resolve()
-    results = json.loads(args.out.read_text()) if args.out.exists() else {}
-    for preset in SLICES if args.preset == "all" else [args.preset]:
+    presets = list(SLICES) if args.preset == "all" else [args.preset]
+    # One preset asked for: the file's other presets are kept, as population.py keeps other contests.
+    results = json.loads(args.out.read_text()) if args.out.exists() and args.preset != "all" else {}
+    for preset in presets:
         results[preset] = {"baseline": str(baseline), **run_preset(preset, baseline, args.repeats)}
         args.out.write_text(json.dumps(results, indent=2) + "\n")  # each preset as it finishes
     print(f"\n| preset, slice ({args.repeats} rounds) | ours, s | baseline, s | ours / baseline |\n|---|---|---|---|")
-    for preset, result in results.items():
+    for preset, result in ((preset, results[preset]) for preset in presets):
         print(f"| {preset}: `{' '.join(result['overrides'])}` | {result['ours_seconds']:.1f} "
               f"| {result['baseline_seconds']:.1f} | {result['ratio']:.2f} |")
     return results

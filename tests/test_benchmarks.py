@@ -225,3 +225,6 @@ def test_presets_benchmark_refuses_a_baseline_that_is_not_a_checkout(tmp_path, m
     with pytest.raises(SystemExit):
         presets.main(["--baseline", str(tmp_path)])
     assert f"--baseline {tmp_path}: no train.py there" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        presets.main(["--baseline", str(ROOT), "--repeats", "0"])
+    assert "--repeats 0: give 1 or more rounds" in capsys.readouterr().err
