@@ -28,7 +28,7 @@ def task_and_batch(env="cartpole", actors=2, stale=True, seed=0):
     torch.manual_seed(seed)
     info = describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {}))
     task = make_task(cfg, info)
-    acting = actor_learner.acting_policy(task, 0.0)
+    acting = actor_learner.acting_policy(task)
     with make_actors("inline", task.make_env, acting, actors=actors, frames_per_batch=min(task.frames_per_batch, 32),
                      seed=seed) as team:
         batch = team.collect()
@@ -164,6 +164,8 @@ def test_group_advantage_subtracts_each_groups_mean():
     (["actors.buggy=1.5"], "actors.buggy=1.5 is not allowed: must be a number in [0, 1]"),
     (["actors.reward_noise=-0.1"], "actors.reward_noise=-0.1 is not allowed: must be a number in [0, 1]"),
     (["actors.discovery=0.1"], "actors.discovery=0.1 is not allowed on env.id='CartPole-v1'"),
+    (["actors.landmines=0.1"], "actors.landmines=0.1 is not allowed on env.id='CartPole-v1'"),
+    (["env=digits", "actors.landmines=2"], "actors.landmines=2 is not allowed: must be a number in [0, 1]"),
     (["actors.bits=0"], "actors.bits=0 is not allowed: must be null (full precision) or an integer from 1 to 16"),
     (["actors.backend=mpi"], "actors.backend='mpi' is not allowed: choose one of inline, process, ray"),
     (["actors.n=0"], "actors.n=0 is not allowed: must be a positive integer"),
@@ -185,7 +187,7 @@ def test_bad_actor_learner_settings_are_refused_in_one_line(overrides, message):
 
 
 @pytest.mark.parametrize("overrides", [
-    ["env=digits", "method=async_supervised"], ["env=reverse", "method=async_dg", "actors.discovery=0.01"],
+    ["env=digits", "method=async_supervised"], ["env=reverse", "method=async_dg", "actors.discovery=0.01", "actors.landmines=0.1"],
     ["env=cartpole", "method=async_vtrace", "actors.lag=100", "actors.lag_mode=uniform", "actors.bits=8"],
     ["env=dmc_cheetah_run", "method=async_ppo"], ["env=lunarlander", "method=async_is_uncapped"],
 ])
@@ -269,11 +271,18 @@ def killed_and_resumed(tmp_path, monkeypatch, args, killed_at=14):
     return metrics(tmp_path / "full"), metrics(tmp_path / "cut")
 
 
+def test_landmines_hit_single_answers_at_their_rate(tmp_path):
+    train_in_process(tmp_path, "env=digits", "method=async_pg", "updates=10", "actors.landmines=0.2")
+    broken = [float(r["broken_fraction"]) for r in metrics(tmp_path)]
+    assert all(0 < b < 1 for b in broken), broken  # single answers, not whole batches
+    assert abs(sum(broken) / len(broken) - 0.2) < 0.05
+
+
 FRICTIONS = ["updates=20", "checkpoint_every=10", "actors.n=2", "actors.lag=3", "actors.lag_mode=uniform",
              "actors.buggy=0.2", "actors.reward_noise=0.1", "method.eval_every=5"]
 
 
-@pytest.mark.parametrize("task", [["env=digits"], pytest.param(["env=reverse", "env.length=4", "actors.discovery=0.1"],
+@pytest.mark.parametrize("task", [["env=digits", "actors.landmines=0.1"], pytest.param(["env=reverse", "env.length=4", "actors.discovery=0.1", "actors.landmines=0.1"],
                                                                 marks=pytest.mark.slow)])  # the transformer: 5 s loaded
 def test_kill_and_resume_gives_the_uninterrupted_metrics(tmp_path, monkeypatch, task):
     """On the one-step tasks a resumed run is the uninterrupted one: the learner's state is in the checkpoint, and

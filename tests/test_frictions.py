@@ -10,7 +10,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from torchrl.modules import ProbabilisticActor
 
 from torchrl_delight.study.actors.frictions import (
-    Breakage, BuggyActor, Discovery, RewardNoise, WeightHistory, quantise, quantise_tensor,
+    Breakage, BuggyActor, InjectedAnswers, RewardNoise, WeightHistory, quantise, quantise_tensor,
 )
 
 
@@ -122,7 +122,7 @@ class ToySequencePolicy(TensorDictModuleBase):
 
 def test_discovery_replaces_a_rate_of_answers_by_the_reversal_scored_by_the_policy():
     rows, length = 2000, 6
-    actor = Discovery(ToySequencePolicy(), rate=0.25)
+    actor = InjectedAnswers(ToySequencePolicy(), discovery=0.25)
     actor.draw_seed.fill_(11)
     prompt = torch.randint(0, 2, (rows, length), generator=torch.Generator().manual_seed(1))
     out = actor(TensorDict({"prompt": prompt}, [rows]))
@@ -135,6 +135,29 @@ def test_discovery_replaces_a_rate_of_answers_by_the_reversal_scored_by_the_poli
     copy_ = pickle.loads(pickle.dumps(actor))
     copy_.draw_seed.fill_(11)
     assert torch.equal(copy_(TensorDict({"prompt": prompt}, [rows]))["discovered"], hit)
+
+
+def test_landmines_replace_a_rate_of_single_answers_and_discovery_goes_first():
+    rows, length = 4000, 6
+    landmine = torch.zeros(length, dtype=torch.int64)
+    prompt = torch.ones(rows, length, dtype=torch.int64)  # the reversal is all ones: never the landmine
+    actor = BuggyActor(InjectedAnswers(ToySequencePolicy(), discovery=0.1, landmines=0.3, landmine=landmine), landmine)
+    actor.policy.draw_seed.fill_(5)
+    out = actor(TensorDict({"prompt": prompt}, [rows]))
+    landmined, discovered = out["broken"], out["discovered"]
+    assert "landmined" not in out.keys()  # folded into the actor's broken flag, per answer
+    assert not (landmined & discovered).any()
+    assert abs(discovered.float().mean().item() - 0.1) < 0.02
+    assert abs(landmined.float().mean().item() - 0.3 * 0.9) < 0.03  # a landmine draw where nothing was discovered
+    assert (out["action"][landmined] == 0).all() and (out["action"][discovered] == 1).all()
+    torch.testing.assert_close(out["action_log_prob"][landmined], ToySequencePolicy().log_prob_of(None, out["action"][landmined]))
+    assert (out["action_log_prob"][~(landmined | discovered)] == -0.6931).all()
+    # Without landmines the discovery draws are the same rows: adding the friction leaves the other's stream alone.
+    alone = InjectedAnswers(ToySequencePolicy(), discovery=0.1)
+    alone.draw_seed.fill_(5)
+    assert torch.equal(alone(TensorDict({"prompt": prompt}, [rows]))["discovered"], discovered)
+    with pytest.raises(ValueError, match="landmines=0.1 needs a landmine answer"):
+        InjectedAnswers(ToySequencePolicy(), landmines=0.1)
 
 
 def test_reward_noise_replaces_its_rate_of_rewards_by_a_fair_coin():
@@ -165,7 +188,7 @@ def test_reward_noise_and_breakage_resume_their_streams():
 
 
 def test_a_broken_actor_overrides_discovery():
-    actor = BuggyActor(Discovery(ToySequencePolicy(), rate=0.5), landmine=torch.zeros(4, dtype=torch.int64))
+    actor = BuggyActor(InjectedAnswers(ToySequencePolicy(), discovery=0.5), landmine=torch.zeros(4, dtype=torch.int64))
     actor.broken.fill_(True)
     prompt = torch.ones(50, 4, dtype=torch.int64)
     out = actor(TensorDict({"prompt": prompt}, [50]))

@@ -140,10 +140,12 @@ def test_each_friction_preset_sets_what_its_name_says(name, expected):
 
 
 def test_the_harder_reversal_settings_change_h_and_m_and_set_all_four_frictions():
-    cfg = compose_config(["+experiment=frictions", "+friction=reverse-all-H10M4", "+arm=async_ppo"])
+    cfg = compose_config(["+experiment=frictions", "+friction=reverse-all-landmines-H10M4", "+arm=async_ppo"])
     assert (cfg["env"]["name"], cfg["env"]["length"], cfg["env"]["vocab"], cfg["method"]["name"]) == ("reverse", 10, 4, "async_ppo")
-    assert {k: cfg["actors"][k] for k in ("lag", "buggy", "reward_noise", "discovery")} == {
-        "lag": 10, "buggy": 0.1, "reward_noise": 0.1, "discovery": 0.01}
+    assert {k: cfg["actors"][k] for k in ("lag", "buggy", "landmines", "reward_noise", "discovery")} == {
+        "lag": 10, "buggy": 0.0, "landmines": 0.1, "reward_noise": 0.1, "discovery": 0.01}
+    broken = compose_config(["+experiment=frictions", "+friction=reverse-all", "+arm=async_ppo"])
+    assert (broken["actors"]["buggy"], broken["actors"]["landmines"]) == (0.1, 0.0)  # whole batches from a broken actor
 
 
 def test_a_digits_slice_expands_to_its_arms_each_in_its_own_run_directory(tmp_path):
@@ -154,10 +156,10 @@ def test_a_digits_slice_expands_to_its_arms_each_in_its_own_run_directory(tmp_pa
 @pytest.mark.slow  # 90 configs checked (the control tasks' builders), about 10 s
 def test_the_documented_slices_expand_to_one_new_run_directory_each(tmp_path):
     where = f"hydra.sweep.dir={tmp_path}"
-    reverse = ("+friction=reverse-none,reverse-lag10,reverse-buggy0.1,reverse-noise0.1,reverse-discovery0.01,"
-               "reverse-all,reverse-all-H10M4,reverse-all-H20M2")
+    reverse = ("+friction=reverse-none,reverse-lag10,reverse-buggy0.1,reverse-landmines0.1,reverse-noise0.1,"
+               "reverse-discovery0.01,reverse-all,reverse-all-landmines,reverse-all-landmines-H10M4,reverse-all-landmines-H20M2")
     arms = "+arm=async_dg-eta1,async_dg-eta0.01,async_pg,async_is,async_is_uncapped,async_ppo"
-    assert check(["-m", "+experiment=frictions", "seed=0", arms, reverse, where], CONFIG_DIR).actions == {"new": 8 * 6}
+    assert check(["-m", "+experiment=frictions", "seed=0", arms, reverse, where], CONFIG_DIR).actions == {"new": 10 * 6}
     control = "+friction=cartpole-none,cartpole-lag10,cartpole-lag100,cheetah-none,cheetah-lag10,cheetah-lag100"
     assert check(["-m", "+experiment=frictions", "seed=0", f"{arms},async_vtrace", control, where], CONFIG_DIR).actions == {"new": 6 * 7}
 

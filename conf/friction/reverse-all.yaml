@@ -1,5 +1,5 @@
 # @package _global_
-# Frictions setting (+experiment=frictions): token reversal at H = 10, M = 2, all four frictions together.
+# Frictions setting (+experiment=frictions): token reversal at H = 10, M = 2, all four frictions together, the bug a broken actor's: a tenth of the batches all landmine (the all-zeros answer).
 defaults:
   - override /env: reverse
 setting: reverse-all

@@ -371,8 +371,11 @@ def _check_actor_learner(cfg) -> None:
     _positive("actors.n", actors.n, integer=True)
     _non_negative_int("actors.lag", actors.lag)
     _choice("actors.lag_mode", actors.lag_mode, LAG_MODES)
-    for key in ("buggy", "reward_noise", "discovery"):
+    for key in ("buggy", "reward_noise", "discovery", "landmines"):
         _unit_interval(f"actors.{key}", actors[key])
+    if actors.landmines > 0 and not is_own_task(env.id):
+        raise ConfigError(f"actors.landmines={actors.landmines!r} is not allowed on env.id={env.id!r}: landmines replace "
+                          "single answers of a one-step task, env=digits or env=reverse; use actors.buggy for whole batches, or 0")
     if actors.discovery > 0 and env.id != "reverse":
         raise ConfigError(f"actors.discovery={actors.discovery!r} is not allowed on env.id={env.id!r}: discovery replaces "
                           "an answer by the correct reversal, on env=reverse only; use 0")
@@ -388,8 +391,8 @@ def _check_actor_learner(cfg) -> None:
 
 
 # The actors' options that change what the actor-learner loop computes, and their defaults (conf/config.yaml).
-ACTOR_DEFAULTS = {"backend": "inline", "n": 1, "lag": 0, "buggy": 0.0, "reward_noise": 0.0, "discovery": 0.0, "bits": None,
-                  "asynchronous": False}
+ACTOR_DEFAULTS = {"backend": "inline", "n": 1, "lag": 0, "buggy": 0.0, "reward_noise": 0.0, "discovery": 0.0, "landmines": 0.0,
+                  "bits": None, "asynchronous": False}
 
 
 def _check_no_actor_options(cfg) -> None:

@@ -11,8 +11,10 @@ thing, decided where it belongs:
 - :class:`BuggyActor` (actor side): a policy wrapper with a ``broken`` buffer that is pushed
   with the weights; a broken actor emits the landmine action (all zeros) and records the
   log-probability its own policy gives that action.
-- :class:`Discovery` (actor side, the reversal task): with probability ``rate`` an answer is
-  replaced by the correct one, recorded with the log-probability the actor's policy gives it.
+- :class:`InjectedAnswers` (actor side, the one-step tasks): each answer, independently, replaced
+  by the correct one (``discovery``: the reversal task's rare success) or by the landmine
+  (``landmines``: a bug that hits single answers, as egg's injected answers do), recorded with
+  the log-probability the actor's policy gives it.
 - :class:`RewardNoise` (learner side, on arrival): with probability ``rate`` a transition's
   reward becomes a fair coin in {0, 1}.
 
@@ -161,7 +163,10 @@ class BuggyActor(TensorDictModuleBase):
                 torch.manual_seed(seed)
             self._sampling_from = seed
         tensordict = self.policy(tensordict)
-        tensordict.set("broken", self.broken.expand(tensordict.batch_size).clone())
+        broken = self.broken.expand(tensordict.batch_size).clone()
+        if "landmined" in tensordict.keys():  # single answers an InjectedAnswers inside replaced by the landmine
+            broken = broken | tensordict.pop("landmined")
+        tensordict.set("broken", broken)
         if bool(self.broken):
             action = tensordict.get(self.action_key)
             landmine = self.landmine.to(action.dtype).expand_as(action).clone()
@@ -184,17 +189,24 @@ def reversed_prompt(tensordict: TensorDictBase) -> torch.Tensor:
     return tensordict.get("prompt").flip(-1)
 
 
-class Discovery(TensorDictModuleBase):
-    """A sequence policy whose answers are, with probability ``rate`` each, replaced by the correct one
-    (``correct(tensordict)``): a rare success, recorded with the log-probability the policy gives it.
+class InjectedAnswers(TensorDictModuleBase):
+    """A one-step policy whose answers are, independently per row, replaced by an injected one: with
+    probability ``discovery`` by the correct answer (``correct(tensordict)``: a rare success), else with
+    probability ``landmines`` by ``landmine`` (a bug that hits single answers, egg's ``bug_prob``); each
+    injected answer is recorded with the log-probability the policy gives it, and flagged beside
+    the action (``discovered``; ``landmined``, which :class:`BuggyActor` folds into ``broken``).
 
     The draws come from the ``draw_seed`` buffer pushed with the weights (the loop pushes a new one
     with every push), so they are the learner's to checkpoint and the same on every backend.
     """
 
-    def __init__(self, policy, rate: float, correct=reversed_prompt, action_key="action", log_prob_key="action_log_prob"):
+    def __init__(self, policy, discovery: float = 0.0, landmines: float = 0.0, landmine: torch.Tensor | None = None,
+                 correct=reversed_prompt, action_key="action", log_prob_key="action_log_prob"):
         super().__init__()
-        self.policy, self.rate, self.correct = policy, float(rate), correct
+        if landmines > 0 and landmine is None:
+            raise ValueError(f"landmines={landmines!r} needs a landmine answer")
+        self.policy, self.discovery, self.landmines, self.correct = policy, float(discovery), float(landmines), correct
+        self.landmine = None if landmine is None else torch.as_tensor(landmine).clone()
         self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
         self.action_key, self.log_prob_key = action_key, log_prob_key
         self.register_buffer("draw_seed", torch.tensor(0, dtype=torch.int64))
@@ -211,17 +223,31 @@ class Discovery(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.policy(tensordict)
-        if self.rate == 0:
-            return tensordict
         action, log_prob = tensordict.get(self.action_key), tensordict.get(self.log_prob_key)
         rows = tensordict.batch_size
-        hit = torch.rand(rows, generator=self._draws()) < self.rate
-        tensordict.set("discovered", hit)
+        draws = self._draws()
+        # The discovery draw first, then the landmine's: a run without landmines draws what it always drew.
+        discovered = torch.rand(rows, generator=draws) < self.discovery if self.discovery > 0 else torch.zeros(rows, dtype=torch.bool)
+        landmined = torch.zeros(rows, dtype=torch.bool)
+        if self.landmines > 0:
+            landmined = (torch.rand(rows, generator=draws) < self.landmines) & ~discovered
+        if self.discovery > 0:
+            tensordict.set("discovered", discovered)
+        if self.landmines > 0:
+            tensordict.set("landmined", landmined)
+        hit = discovered | landmined
         if hit.any():
-            answer = torch.where(hit.reshape(*rows, *(1,) * (action.ndim - len(rows))), self.correct(tensordict), action)
+            def by_row(mask, ndim):
+                return mask.reshape(*rows, *(1,) * (ndim - len(rows)))
+
+            answer = action
+            if self.discovery > 0:
+                answer = torch.where(by_row(discovered, action.ndim), self.correct(tensordict), answer)
+            if self.landmines > 0:
+                answer = torch.where(by_row(landmined, action.ndim), self.landmine.to(action.dtype).expand_as(action), answer)
             scored = log_prob_of(self.policy, tensordict, answer).reshape(log_prob.shape)
             tensordict.set(self.action_key, answer)
-            tensordict.set(self.log_prob_key, torch.where(hit.reshape(*rows, *(1,) * (log_prob.ndim - len(rows))), scored, log_prob))
+            tensordict.set(self.log_prob_key, torch.where(by_row(hit, log_prob.ndim), scored, log_prob))
         return tensordict
 
     def log_prob_of(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
@@ -288,6 +314,6 @@ class Breakage:
 
 
 __all__ = [
-    "BuggyActor", "Breakage", "Discovery", "LAG_MODES", "MAX_BITS", "RewardNoise", "WeightHistory", "log_prob_of",
+    "BuggyActor", "Breakage", "InjectedAnswers", "LAG_MODES", "MAX_BITS", "RewardNoise", "WeightHistory", "log_prob_of",
     "quantise", "quantise_tensor", "reversed_prompt",
 ]

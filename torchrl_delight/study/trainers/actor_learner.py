@@ -40,7 +40,7 @@ from torchrl.objectives.utils import distance_loss
 
 from torchrl_delight.gate import gate_diagnostics
 from torchrl_delight.study.actors.backends import make_actors
-from torchrl_delight.study.actors.frictions import Breakage, BuggyActor, Discovery, RewardNoise, WeightHistory, quantise
+from torchrl_delight.study.actors.frictions import Breakage, BuggyActor, InjectedAnswers, RewardNoise, WeightHistory, quantise
 from torchrl_delight.study.config import surprisal_clip
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.envs.digits import DigitsBandit
@@ -58,7 +58,7 @@ COLUMNS = [
     "importance_ratio_mean", "importance_ratio_max", "broken_fraction", "noised_fraction", "discovered_fraction",
     "greedy_error", "backward_fraction",
 ]
-# The loop's stream of the seeds it pushes to the actors (sampling, discovery) starts from seed + this.
+# The loop's stream of the seeds it pushes to the actors (sampling, injected answers) starts from seed + this.
 DRAW_SEED_OFFSET = 6_571
 LOG_PROB_KEY, VERSION_KEY = "action_log_prob", "policy_version"
 
@@ -398,18 +398,19 @@ class LoopState:
         self.draws.set_state(state["draws"])
 
 
-def acting_policy(task: Task, discovery: float) -> BuggyActor:
-    """The actors' policy: the learner's, copied, that can be broken (and, on reversal, discovers)."""
+def acting_policy(task: Task, discovery: float = 0.0, landmines: float = 0.0) -> BuggyActor:
+    """The actors' policy: the learner's, copied, that can be broken (and, on one-step tasks, has single
+    answers replaced: by the correct one on reversal, by the landmine)."""
     policy = copy.deepcopy(task.policy)
-    if discovery > 0:
-        policy = Discovery(policy, discovery)
+    if discovery > 0 or landmines > 0:
+        policy = InjectedAnswers(policy, discovery, landmines, task.landmine)
     return BuggyActor(policy, task.landmine)
 
 
 def pushed_weights(template: TensorDictBase, weights: TensorDictBase, bits, broken: bool, sampling_seed: int,
                    draw_seed: int | None) -> TensorDictBase:
     """The acting policy's weights (``template``'s structure): the learner's ``weights`` (quantised to
-    ``bits``), the broken flag, the seed its sampling restarts from and, where it discovers, the seed of its draws."""
+    ``bits``), the broken flag, the seed its sampling restarts from and, where it injects answers, the seed of its draws."""
     pushed = template.clone()
     network = ("policy", "policy") if draw_seed is not None else ("policy",)
     pushed.set(network, quantise(weights, bits))
@@ -446,7 +447,8 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
         groups.append((task.critic.parameters(), cfg.env.lr_value))
     optimizer = SoloAdam(groups)
 
-    acting = acting_policy(task, float(a.discovery))
+    acting = acting_policy(task, float(a.discovery), float(a.landmines))
+    injects = float(a.discovery) > 0 or float(a.landmines) > 0
     template = TensorDict.from_module(acting).detach().clone()
     state = LoopState(cfg)
     # Each parameter as a [1, ...] view: the harness checkpoints member 0's slice, a solo run's whole tensor.
@@ -465,8 +467,8 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
         for i in range(actors.n):  # each actor its own lag draw, its own breakage draw, its own seeds
             version, weights = state.history.acting()
             broken, sampling = state.breakage.draw(), state.draw_seed()
-            discovery = state.draw_seed() if float(a.discovery) > 0 else None
-            actors.push(pushed_weights(template, weights, bits, broken, sampling, discovery), version, actor=i)
+            injection = state.draw_seed() if injects else None
+            actors.push(pushed_weights(template, weights, bits, broken, sampling, injection), version, actor=i)
         batch = state.noise(actors.collect())
         losses = learner_losses(task, method, batch, state.version, float(cfg.env.gamma), float(cfg.eta), clip)
         optimizer.adam.zero_grad(set_to_none=True)
