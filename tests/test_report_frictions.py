@@ -67,6 +67,12 @@ def sweep(tmp_path):
             fake_run(root, "reverse-all", method, eta, seed, 0.5 - 0.4 * (method == "async_dg"), env="reverse",
                      env_extra={"length": 10, "vocab": 2},
                      actors={"lag": 10, "buggy": 0.1, "reward_noise": 0.1, "discovery": 0.01})
+    landmines = {"lag": 10, "landmines": 0.1, "reward_noise": 0.1, "discovery": 0.01}
+    for (setting, length, vocab), gap in zip([("reverse-all-landmines", 10, 2), ("reverse-all-landmines-H20M2", 20, 2),
+                                              ("reverse-all-landmines-H10M4", 10, 4)], (0.1, 0.3, 0.5)):
+        for method, eta in (ARMS[0], ARMS[2]):  # DG at eta = 1 and the twin, one seed each
+            fake_run(root, setting, method, eta, 0, 0.6 - gap * (method == "async_dg"), env="reverse",
+                     env_extra={"length": length, "vocab": vocab}, actors=landmines)
     for method, eta in ARMS[:3]:
         for seed in SEEDS[:3]:
             fake_run(root, "cartpole-lag10", method, eta, seed, 0.0, env="cartpole", actors={"lag": 10},
@@ -76,14 +82,15 @@ def sweep(tmp_path):
 
 def test_runs_are_grouped_by_task_setting_and_method_none_lost_as_duplicates(sweep):
     runs, warnings = find_runs([sweep])
-    assert warnings == [] and len(runs) == 8 * 5 * 4 + 6 * 2 + 3 * 3  # same seed, other method or friction: not duplicates
+    assert warnings == [] and len(runs) == 8 * 5 * 4 + 6 * 2 + 3 * 2 + 3 * 3  # same seed, other method or friction: not duplicates
     grid = frictions_grid(runs)
-    assert list(grid) == ["cartpole", "digits", "reverse H=10 M=2"]
+    assert list(grid) == ["cartpole", "digits", "reverse H=10 M=2", "reverse H=10 M=4", "reverse H=20 M=2"]
     assert list(grid["digits"]) == [Setting("none", 0.0), Setting("lag, fixed", 1000.0), Setting("lag, uniform", 100.0),
                                     Setting("buggy", 0.1)]
     assert all(len(group) == 5 for by_method in grid["digits"].values() for group in by_method.values())
-    (together,) = grid["reverse H=10 M=2"]
+    together, with_landmines = grid["reverse H=10 M=2"]
     assert together.axis == "together" and together.strength == "lag, fixed 10, buggy 0.1, reward noise 0.1, discovery 0.01"
+    assert with_landmines.strength == "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01"
 
 
 def test_verdicts_separate_intervals_by_the_metrics_direction():
@@ -98,7 +105,8 @@ def test_report_tables_verdicts_diagnostics_and_figures(sweep, tmp_path):
     written = report([sweep], out)["written"]
     assert not (out / "table.md").exists()  # the actor-learner loop alone: no study table
     assert {path.name for path in written} == {"frictions.md", "frictions_digits.png", "frictions_reverse_H10_M2.png",
-                                                "frictions_cartpole.png"}
+                                                "frictions_reverse_H10_M4.png", "frictions_reverse_H20_M2.png",
+                                                "frictions_reverse_sizes.png", "frictions_cartpole.png"}
     assert all(path.read_bytes().startswith(PNG) for path in written if path.suffix == ".png")
     text = (out / "frictions.md").read_text()
     # Error in percent: DG eta=1 at lag 1000, errors 2.0..2.8% (mean 2.4), IS capped 8.4%.
@@ -115,6 +123,13 @@ def test_report_tables_verdicts_diagnostics_and_figures(sweep, tmp_path):
     # Diagnostics: the late version lag, the staleness, and updates a second (300 updates in 1.5 s).
     assert "| lag, fixed 1000 | IS capped | 1e+03 | 1e+03 | 0.01 | 0.5 | 3 | – | 200 |" in text
     assert "| DG η=1 | 200 | 20 |" in text
+    # The setting trained at three (H, M), the tasks by the answer's bits (10, then 20, the shorter answer first):
+    # one table, DG's error and the twin's per task; the whole-batch bug's setting ran at one size, so no table.
+    assert text.count("## Token reversal by (H, M)") == 1
+    sizes = text.split("## Token reversal by (H, M): together: lag, fixed 10, landmines 0.1")[1]
+    assert "| Method | H=10 M=2 | H=10 M=4 | H=20 M=2 |" in sizes
+    assert "| DG η=1 | 50.0% ± 0.0 [50.0, 50.0] (n=1) | 10.0% ± 0.0 [10.0, 10.0] (n=1) | 30.0% ± 0.0 [30.0, 30.0] (n=1) |" in sizes
+    assert "| PG (ungated) | 60.0% ±" in sizes and sizes.count("| 60.0% ±") == 3
 
 
 def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):

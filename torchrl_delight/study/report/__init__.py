@@ -35,7 +35,8 @@ Writes, under ``--out``:
   on the control tasks) per friction setting with CIs, DG's verdicts against importance weighting, PPO,
   V-trace and the ungated twin with their margins, the late version-lag and staleness diagnostics and
   learner updates a second; a figure per task of the metric against each friction's strength, a line per
-  method;
+  method; where a token-reversal setting ran at several (H, M), a table of it by task and
+  ``frictions_reverse_sizes.png``, the error against (H, M);
 - ``curves_<task>.png``: mean50 over episodes, gated vs vanilla, mean with a CI band;
 - ``gate_diagnostics.png`` (and ``gate_diagnostics_eta.png``, per task and advantage
   setting): gate mean and policy entropy over training, as 50-episode trailing means.

@@ -229,7 +229,44 @@ def frictions_markdown(grid: dict) -> str | None:
         for method in methods:
             group = [run for by_method in settings.values() for run in by_method.get(method, [])]
             lines.append(f"| {label_of(method)} | {updates_per_second(group):.0f} | {len(group)} |")
+    lines += sizes_markdown(sizes_grid(grid))
     return "\n".join(lines) + "\n"
+
+
+def _reversal_size(task: str) -> tuple:
+    """A token-reversal task's difficulty, for ordering: the answer's bits ``H log2 M``, then ``H``."""
+    fields = dict(part.split("=") for part in task.split(" ")[1:])
+    length, vocab = int(fields["H"]), int(fields["M"])
+    return (length * math.log2(vocab), length)
+
+
+def sizes_grid(grid: dict) -> dict:
+    """Setting -> reversal task -> method -> runs, for the token-reversal settings trained at more than one
+    (H, M), the tasks in order of difficulty: does a gap between methods grow with the task?"""
+    by_setting = defaultdict(dict)
+    for task, settings in grid.items():
+        if task.startswith("reverse "):
+            for setting, by_method in settings.items():
+                by_setting[setting][task] = by_method
+    return {setting: dict(sorted(tasks.items(), key=lambda item: _reversal_size(item[0])))
+            for setting, tasks in sorted(by_setting.items(), key=lambda item: item[0].sort_key()) if len(tasks) > 1}
+
+
+def sizes_markdown(sizes: dict) -> list[str]:
+    """The token-reversal settings trained at several (H, M): a row per method, a column per task."""
+    lines = []
+    for setting, tasks in sizes.items():
+        methods = _methods({task: by_method for task, by_method in tasks.items()})
+        lines += ["", f"## Token reversal by (H, M): {setting.label}", "",
+                  "Greedy error per method (rows) and task (columns, by the answer's bits H log2 M); n/a where a "
+                  "method did not run.", ""]
+        header = ["Method", *(task.replace("reverse ", "") for task in tasks)]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        for method in methods:
+            row = [label_of(method), *(_text(cell(by_method[method]), True) if method in by_method else "n/a"
+                                       for by_method in tasks.values())]
+            lines.append("| " + " | ".join(row) + " |")
+    return lines
 
 
 def _panels(settings: dict) -> list[tuple[str, list[Setting]]]:
@@ -283,4 +320,30 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
             ax.tick_params(labelsize=7)
         axes[0][0].legend(fontsize=6)
         paths.append(save(fig, out / f"frictions_{task.replace(' ', '_').replace('=', '')}.png"))
+    paths.append(plot_sizes(sizes_grid(grid), out))
     return [path for path in paths if path is not None]
+
+
+def plot_sizes(sizes: dict, out: Path) -> Path | None:
+    """``frictions_reverse_sizes.png``: for each token-reversal setting trained at several (H, M), the greedy
+    error against the task, a line per method with its 95% interval; None where there is no such setting."""
+    if not sizes:
+        return None
+    from torchrl_delight.study.report.figures import pyplot, save
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.4), squeeze=False, sharey=True)
+    for ax, (setting, tasks) in zip(axes[0], sizes.items()):
+        ax.set_yscale("symlog", linthresh=1)
+        for method in _methods(dict(tasks)):
+            points = [(x, cell(by_method[method])) for x, by_method in enumerate(tasks.values()) if method in by_method]
+            label, color = METHODS.get(method, (label_of(method), None))
+            xs = [x for x, _ in points]
+            ax.plot(xs, [100 * c.mean for _, c in points], marker="o", markersize=3, linewidth=1.2, color=color, label=label)
+            ax.fill_between(xs, [100 * c.low for _, c in points], [100 * c.high for _, c in points], color=color, alpha=0.12)
+        ax.set_xticks(range(len(tasks)), [task.replace("reverse ", "") for task in tasks], fontsize=7)
+        ax.set_title(f"token reversal by (H, M)\n{setting.label}", fontsize=7)
+        ax.set_ylabel("greedy error (%)", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0][0].legend(fontsize=6)
+    return save(fig, out / "frictions_reverse_sizes.png")
