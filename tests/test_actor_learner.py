@@ -158,6 +158,14 @@ def test_group_advantage_subtracts_each_groups_mean():
     assert group_advantage(reward, group).flatten().tolist() == pytest.approx([2 / 3, -1 / 3, -1 / 3, 0, 0, 0])
 
 
+def assert_refused_in_one_line(overrides, message):
+    """``overrides`` (with method=async_dg unless they name a method) fail validation with one line starting ``message``."""
+    overrides = ["method=async_dg", *overrides] if not any(o.startswith("method=") for o in overrides) else overrides
+    with pytest.raises(ConfigError) as error:
+        validate(compose_config(overrides))
+    assert str(error.value).startswith(message) and "\n" not in str(error.value)
+
+
 @pytest.mark.parametrize("overrides, message", [
     (["actors.lag=-1"], "actors.lag=-1 is not allowed: must be an integer >= 0"),
     (["actors.lag_mode=sometimes"], "actors.lag_mode='sometimes' is not allowed: choose one of fixed, uniform"),
@@ -180,10 +188,7 @@ def test_group_advantage_subtracts_each_groups_mean():
     (["method=ppo", "actors.backend=ray"], "actors.backend='ray' is not allowed with method=ppo"),
 ])
 def test_bad_actor_learner_settings_are_refused_in_one_line(overrides, message):
-    overrides = ["method=async_dg", *overrides] if not any(o.startswith("method=") for o in overrides) else overrides
-    with pytest.raises(ConfigError) as error:
-        validate(compose_config(overrides))
-    assert str(error.value).startswith(message) and "\n" not in str(error.value)
+    assert_refused_in_one_line(overrides, message)
 
 
 @pytest.mark.parametrize("overrides", [
@@ -436,10 +441,7 @@ def test_the_kondo_terms_gradient_pass_runs_on_the_kept_steps_only():
     (["method=ppo_dg", "method.gate=kondo"], "method.gate='kondo' needs method.keep_fraction"),
 ])
 def test_bad_kondo_settings_are_refused_in_one_line(overrides, message):
-    overrides = ["method=async_dg", *overrides] if not any(o.startswith("method=") for o in overrides) else overrides
-    with pytest.raises(ConfigError) as error:
-        validate(compose_config(overrides))
-    assert str(error.value).startswith(message) and "\n" not in str(error.value)
+    assert_refused_in_one_line(overrides, message)
 
 
 def test_a_kondo_run_logs_its_backward_fraction(tmp_path):

@@ -256,7 +256,7 @@ def sizes_markdown(sizes: dict) -> list[str]:
     """The token-reversal settings trained at several (H, M): a row per method, a column per task."""
     lines = []
     for setting, tasks in sizes.items():
-        methods = _methods({task: by_method for task, by_method in tasks.items()})
+        methods = _methods(tasks)
         lines += ["", f"## Token reversal by (H, M): {setting.label}", "",
                   "Greedy error per method (rows) and task (columns, by the answer's bits H log2 M); n/a where a "
                   "method did not run.", ""]
@@ -335,7 +335,7 @@ def plot_sizes(sizes: dict, out: Path) -> Path | None:
     fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.4), squeeze=False, sharey=True)
     for ax, (setting, tasks) in zip(axes[0], sizes.items()):
         ax.set_yscale("symlog", linthresh=1)
-        for method in _methods(dict(tasks)):
+        for method in _methods(tasks):
             points = [(x, cell(by_method[method])) for x, by_method in enumerate(tasks.values()) if method in by_method]
             label, color = METHODS.get(method, (label_of(method), None))
             xs = [x for x, _ in points]

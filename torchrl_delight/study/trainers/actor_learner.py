@@ -448,7 +448,7 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
     optimizer = SoloAdam(groups)
 
     acting = acting_policy(task, float(a.discovery), float(a.landmines))
-    injects = float(a.discovery) > 0 or float(a.landmines) > 0
+    injects = isinstance(acting.policy, InjectedAnswers)  # then its draws follow a pushed seed
     template = TensorDict.from_module(acting).detach().clone()
     state = LoopState(cfg)
     # Each parameter as a [1, ...] view: the harness checkpoints member 0's slice, a solo run's whole tensor.
