@@ -11,9 +11,9 @@ else in the file is touched:
     ...
     <!-- /table:population-pg -->
 
-Each table is headed by the command that measured it, its date and (in docs/, once a table)
-its commit, all three read from the JSON the benchmark wrote (``"measured"``, see
-``benchmark_args.measured``). A table whose JSON is missing says so, with the command that
+Each table is headed by the command that measured it and its date, both read from the JSON
+the benchmark wrote (``"measured"``, see ``benchmark_args.measured``, which also keeps the
+commit there). A table whose JSON is missing says so, with the command that
 writes it.
 
 **Adding a table** for a new benchmark: have the benchmark write its JSON under
@@ -49,17 +49,16 @@ class Table:
     source: str | tuple[str, ...]     # the JSON file under benchmarks/ (several: a dict of them by name)
     command: str                      # the command that writes it (named where the file is missing)
     build: Callable[[dict], tuple[dict, list[str]]]  # the JSON -> (its "measured" record, the table's lines)
-    commit: bool = True               # name the commit in the heading (README's tables do not)
 
 
 TABLES: dict[str, Table] = {}
 
 
-def table(name: str, source: str | tuple[str, ...], command: str, commit: bool = True):
+def table(name: str, source: str | tuple[str, ...], command: str):
     """Register ``build`` as the builder of the table ``name``, made from ``benchmarks/<source>``."""
 
     def register(build):
-        TABLES[name] = Table(source, command, build, commit)
+        TABLES[name] = Table(source, command, build)
         return build
 
     return register
@@ -71,9 +70,8 @@ def entry(data: dict, key: str) -> dict:
     return data[key]
 
 
-def heading(measured: dict, commit: bool) -> str:
-    where = f", commit {measured['commit']}" if commit and measured.get("commit") else ""
-    return f"`{measured['command']}`, {measured['date']}{where}:"
+def heading(measured: dict) -> str:
+    return f"`{measured['command']}`, {measured['date']}:"
 
 
 def rows(header: list[str], body: list[list]) -> list[str]:
@@ -388,7 +386,7 @@ def _by(measured: dict) -> str:
 README_SOURCES = ("jax_population.json", "population.json", "results_process_dqn.json", "presets.json")
 
 
-@table("readme", README_SOURCES, "the benchmarks named in its rows", commit=False)
+@table("readme", README_SOURCES, "the benchmarks named in its rows")
 def readme_table(data: dict):
     """The README's table: each contest's figure from its benchmark's JSON, beside its goal and
     the command and date that measured it; the fourth column says what caps it (docs/performance.md
@@ -434,7 +432,7 @@ def render(name: str) -> str:
         measured, lines = spec.build(data)
     except Missing:
         return f"This table awaits its benchmark's run: `{spec.command}`.\n"
-    head = [heading(measured, spec.commit), ""] if measured.get("command") else []
+    head = [heading(measured), ""] if measured.get("command") else []
     return "\n".join([*head, *lines]) + "\n"
 
 

@@ -313,16 +313,15 @@ def test_the_committed_tables_are_what_the_committed_json_gives(tables):
     assert sorted(shown) == sorted(tables.TABLES)  # every table registered appears once
 
 
-def test_the_readme_table_names_no_commit_and_each_docs_table_at_most_one(tables):
-    readme = tables.render("readme")
-    assert not re.search(r"\b[0-9a-f]{7,40}\b", readme)
+def test_no_table_names_a_commit(tables):
     for name in tables.TABLES:
-        assert len(re.findall(r"commit [0-9a-f]{7}", tables.render(name))) <= 1, name
+        assert not re.search(r"commit [0-9a-f]{7}", tables.render(name)), name
+    assert not re.search(r"\b[0-9a-f]{7,40}\b", tables.render("readme"))
 
 
 def test_a_table_is_headed_by_its_command_and_date_and_says_when_its_json_is_missing(tables, tmp_path, monkeypatch):
     measured = json.loads((BENCHMARKS / "startup.json").read_text())["measured"]
-    assert tables.render("startup").startswith(f"`{measured['command']}`, {measured['date']}, commit {measured['commit']}:\n")
+    assert tables.render("startup").startswith(f"`{measured['command']}`, {measured['date']}:\n")
     monkeypatch.setattr(tables, "HERE", tmp_path)
     assert tables.render("startup") == "This table awaits its benchmark's run: `python benchmarks/startup.py --repeats 3`.\n"
 
