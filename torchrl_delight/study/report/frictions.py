@@ -284,6 +284,17 @@ def _panels(settings: dict) -> list[tuple[str, list[Setting]]]:
     return panels or [(NONE, none)]
 
 
+def _draw_method(ax, method: tuple, points: list[tuple[float, Cell]], scale: float) -> None:
+    """One method's line of means and its 95% band on ``ax``; the supervised floor dashed, as a floor."""
+    if not points:
+        return
+    label, color = METHODS.get(method, (label_of(method), None))
+    xs = [x for x, _ in points]
+    ax.plot(xs, [scale * c.mean for _, c in points], marker="o", markersize=3, linewidth=1.2, color=color, label=label,
+            linestyle="--" if method[0] == "async_supervised" else "-")
+    ax.fill_between(xs, [scale * c.low for _, c in points], [scale * c.high for _, c in points], color=color, alpha=0.12)
+
+
 def plot_frictions(grid: dict, out: Path) -> list[Path]:
     """``frictions_<task>.png``: the metric against each friction's strength, a line per method with its
     95% interval (the paper's figure); frictions together on a panel of their own, by setting."""
@@ -303,15 +314,7 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
                 ax.set_yscale("symlog", linthresh=1)
             for method in _methods(settings):
                 points = [(x, cell(settings[s][method])) for x, s in zip(positions, on_axis) if method in settings[s]]
-                if not points:
-                    continue
-                label, color = METHODS.get(method, (label_of(method), None))
-                xs = [x for x, _ in points]
-                scale = 100 if error else 1
-                mean = [scale * c.mean for _, c in points]
-                ax.plot(xs, mean, marker="o", markersize=3, linewidth=1.2, color=color, label=label,
-                        linestyle="--" if method[0] == "async_supervised" else "-")
-                ax.fill_between(xs, [scale * c.low for _, c in points], [scale * c.high for _, c in points], color=color, alpha=0.12)
+                _draw_method(ax, method, points, scale=100 if error else 1)
             if axis in (TOGETHER, NONE):
                 ax.set_xticks(positions, [s.label.replace("together: ", "").replace(", ", "\n") for s in on_axis], fontsize=6)
             ax.set_title(f"{task}: {axis}", fontsize=9)
@@ -337,10 +340,7 @@ def plot_sizes(sizes: dict, out: Path) -> Path | None:
         ax.set_yscale("symlog", linthresh=1)
         for method in _methods(tasks):
             points = [(x, cell(by_method[method])) for x, by_method in enumerate(tasks.values()) if method in by_method]
-            label, color = METHODS.get(method, (label_of(method), None))
-            xs = [x for x, _ in points]
-            ax.plot(xs, [100 * c.mean for _, c in points], marker="o", markersize=3, linewidth=1.2, color=color, label=label)
-            ax.fill_between(xs, [100 * c.low for _, c in points], [100 * c.high for _, c in points], color=color, alpha=0.12)
+            _draw_method(ax, method, points, scale=100)
         ax.set_xticks(range(len(tasks)), [task.replace("reverse ", "") for task in tasks], fontsize=7)
         ax.set_title(f"token reversal by (H, M)\n{setting.label}", fontsize=7)
         ax.set_ylabel("greedy error (%)", fontsize=8)
