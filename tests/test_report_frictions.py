@@ -8,7 +8,7 @@ from training import CONFIG_DIR, compose_config
 
 from torchrl_delight.study.cli import check, check_command_line
 from torchrl_delight.study.report import report
-from torchrl_delight.study.report.frictions import Setting, frictions_grid, setting_of, verdict
+from torchrl_delight.study.report.frictions import Setting, best, frictions_grid, setting_of, verdict
 from torchrl_delight.study.report.runs import find_runs
 from torchrl_delight.study.report.stats import Cell
 from torchrl_delight.study.runlog import compact_record, write_summary
@@ -98,6 +98,10 @@ def test_verdicts_separate_intervals_by_the_metrics_direction():
     assert verdict(low, high, lower_is_better=True) == "a" and verdict(high, low, lower_is_better=True) == "b"
     assert verdict(low, high, lower_is_better=False) == "b"  # a return: higher wins
     assert verdict(low, wide, True) == "tie" and verdict(low, None, True) == "n/a"
+    single = Cell(0.5, 0.5, 0.5, 1)  # one seed: a point, which would "separate" from anything
+    assert verdict(low, single, True) == "one seed" and verdict(single, high, False) == "one seed"
+    dg, pg, ppo = ("async_dg", 1.0), ("async_pg", None), ("async_ppo", None)
+    assert best({dg: low, pg: high, ppo: single}, lower_is_better=True) == "DG η=1 (tied: PPO-clip)"
 
 
 def test_report_tables_verdicts_diagnostics_and_figures(sweep, tmp_path):

@@ -135,9 +135,12 @@ def _text(c: Cell, error: bool) -> str:
 
 def verdict(a: Cell | None, b: Cell | None, lower_is_better: bool) -> str:
     """"a" or "b" where the 95% intervals separate (the better side by the metric), else "tie"; "n/a"
-    where either has no runs: the report's rule (stats.winner's)."""
+    where either has no runs, "one seed" where either has a single run (its interval is a point, so
+    a separation would say nothing): the report's rule (stats.winner's)."""
     if a is None or b is None:
         return "n/a"
+    if min(a.n, b.n) < 2:
+        return "one seed"
     if a.high < b.low:
         return "a" if lower_is_better else "b"
     if b.high < a.low:
@@ -151,7 +154,7 @@ def best(cells: dict, lower_is_better: bool) -> str:
     if not rl:
         return "n/a"
     top = (min if lower_is_better else max)(rl, key=lambda m: rl[m].mean)
-    tied = [m for m in rl if m != top and verdict(rl[top], rl[m], lower_is_better) == "tie"]
+    tied = [m for m in rl if m != top and verdict(rl[top], rl[m], lower_is_better) in ("tie", "one seed")]
     return label_of(top) + (f" (tied: {', '.join(label_of(m) for m in tied)})" if tied else "")
 
 
@@ -183,7 +186,7 @@ def frictions_markdown(grid: dict) -> str | None:
              "Final metric per method and setting: mean ± half-width [95% bootstrap CI over seeds] (n seeds); the "
              "greedy error on held-out inputs for digits and token reversal (lower is better), the final mean50 return "
              "on the control tasks (higher is better). Verdicts: the winner where the two 95% intervals separate, else "
-             "tie; Δ = DG's mean minus the other's (error in percentage points). Best: the RL method with the best mean "
+             "tie (one seed: either side has a single run, so no interval); Δ = DG's mean minus the other's (error in percentage points). Best: the RL method with the best mean "
              "and those whose intervals overlap its (the supervised floor left out)."]
     for task, settings in grid.items():
         error = error_metric(task)
