@@ -31,6 +31,7 @@ actors:                  # the actor-learner loop only (method=async_*; docs/tra
   reward_noise: 0.0      # the chance that a transition's reward becomes a fair coin in {0, 1}
   discovery: 0.0         # env=reverse: the chance that an answer is replaced by the correct reversal
   landmines: 0.0         # env=digits|reverse: the chance that an answer is replaced by the landmine (all zeros)
+  injected_prob: null    # a discovered or landmine answer recorded with this probability a token (null: its policy's)
   bits: null             # the actors' weights quantised to this many bits (1-16); null: full precision
   asynchronous: false    # process | ray: each actor's batch as it is ready, the lag natural (measured, not set)
   ray_address: null      # ray: a running cluster's address (null: RAY_ADDRESS, else a local ray.init())

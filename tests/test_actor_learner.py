@@ -174,6 +174,9 @@ def assert_refused_in_one_line(overrides, message):
     (["actors.discovery=0.1"], "actors.discovery=0.1 is not allowed on env.id='CartPole-v1'"),
     (["actors.landmines=0.1"], "actors.landmines=0.1 is not allowed on env.id='CartPole-v1'"),
     (["env=digits", "actors.landmines=2"], "actors.landmines=2 is not allowed: must be a number in [0, 1]"),
+    (["env=digits", "actors.landmines=0.1", "actors.injected_prob=0"], "actors.injected_prob=0 is not allowed: must be null"),
+    (["env=digits", "actors.landmines=0.1", "actors.injected_prob=1.5"], "actors.injected_prob=1.5 is not allowed: must be null"),
+    (["env=digits", "actors.injected_prob=1.0"], "actors.injected_prob=1.0 is not allowed without injected answers"),
     (["actors.bits=0"], "actors.bits=0 is not allowed: must be null (full precision) or an integer from 1 to 16"),
     (["actors.backend=mpi"], "actors.backend='mpi' is not allowed: choose one of inline, process, ray"),
     (["actors.n=0"], "actors.n=0 is not allowed: must be a positive integer"),
@@ -193,6 +196,7 @@ def test_bad_actor_learner_settings_are_refused_in_one_line(overrides, message):
 
 @pytest.mark.parametrize("overrides", [
     ["env=digits", "method=async_supervised"], ["env=reverse", "method=async_dg", "actors.discovery=0.01", "actors.landmines=0.1"],
+    ["env=digits", "method=async_ppo", "actors.landmines=0.1", "actors.injected_prob=1.0"],
     ["env=cartpole", "method=async_vtrace", "actors.lag=100", "actors.lag_mode=uniform", "actors.bits=8"],
     ["env=dmc_cheetah_run", "method=async_ppo"], ["env=lunarlander", "method=async_is_uncapped"],
 ])
@@ -281,6 +285,16 @@ def test_landmines_hit_single_answers_at_their_rate(tmp_path):
     broken = [float(r["broken_fraction"]) for r in metrics(tmp_path)]
     assert all(0 < b < 1 for b in broken), broken  # single answers, not whole batches
     assert abs(sum(broken) / len(broken) - 0.2) < 0.05
+
+
+def test_injected_answers_recorded_at_probability_one_are_stale_to_the_learner(tmp_path):
+    """egg's convention: a landmine recorded with probability 1 is far from what the learner's policy gives it
+    (log 1 against about log 1/10 on digits), where the policy's own log-probability leaves no staleness at lag 0."""
+    common = ["env=digits", "method=async_is", "updates=5", "actors.landmines=0.2"]
+    train_in_process(tmp_path / "policy", *common)
+    train_in_process(tmp_path / "fixed", *common, "actors.injected_prob=1.0")
+    assert max(float(r["staleness_max"]) for r in metrics(tmp_path / "policy")) < 1e-4
+    assert min(float(r["staleness_max"]) for r in metrics(tmp_path / "fixed")) > 1.0
 
 
 FRICTIONS = ["updates=20", "checkpoint_every=10", "actors.n=2", "actors.lag=3", "actors.lag_mode=uniform",

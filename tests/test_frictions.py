@@ -1,6 +1,7 @@
 """The actor-learner loop's frictions, each on a fixed batch (study/actors/frictions.py)."""
 
 import copy
+import math
 import pickle
 
 import pytest
@@ -158,6 +159,29 @@ def test_landmines_replace_a_rate_of_single_answers_and_discovery_goes_first():
     assert torch.equal(alone(TensorDict({"prompt": prompt}, [rows]))["discovered"], discovered)
     with pytest.raises(ValueError, match="landmines=0.1 needs a landmine answer"):
         InjectedAnswers(ToySequencePolicy(), landmines=0.1)
+
+
+@pytest.mark.parametrize("injected_prob", [1.0, 0.5])
+def test_injected_answers_can_be_recorded_with_a_fixed_probability_a_token(injected_prob):
+    rows, length = 2000, 6
+    landmine = torch.zeros(length, dtype=torch.int64)
+    prompt = torch.ones(rows, length, dtype=torch.int64)
+    scored_by_policy = InjectedAnswers(ToySequencePolicy(), discovery=0.1, landmines=0.3, landmine=landmine)
+    fixed = InjectedAnswers(ToySequencePolicy(), discovery=0.1, landmines=0.3, landmine=landmine, injected_prob=injected_prob)
+    scored_by_policy.draw_seed.fill_(7)
+    fixed.draw_seed.fill_(7)
+    torch.manual_seed(0)
+    a = scored_by_policy(TensorDict({"prompt": prompt}, [rows]))
+    torch.manual_seed(0)
+    b = fixed(TensorDict({"prompt": prompt}, [rows]))
+    injected = b["discovered"] | b["landmined"]
+    assert injected.any() and (~injected).any()
+    assert torch.equal(a["action"], b["action"]) and torch.equal(a["landmined"], b["landmined"])  # the same draws
+    torch.testing.assert_close(b["action_log_prob"][injected], torch.full((int(injected.sum()), length), math.log(injected_prob)))
+    assert torch.equal(b["action_log_prob"][~injected], a["action_log_prob"][~injected])  # sampled answers keep theirs
+    assert not torch.equal(a["action_log_prob"][injected], b["action_log_prob"][injected])
+    with pytest.raises(ValueError, match=r"injected_prob=0 must be None or in \(0, 1\]"):
+        InjectedAnswers(ToySequencePolicy(), discovery=0.1, injected_prob=0)
 
 
 def test_reward_noise_replaces_its_rate_of_rewards_by_a_fair_coin():

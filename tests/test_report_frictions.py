@@ -148,6 +148,7 @@ def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):
     ("digits-uniform10", Setting("lag, uniform", 10.0)), ("digits-buggy0.3", Setting("buggy", 0.3)),
     ("digits-noise0.05", Setting("reward noise", 0.05)), ("reverse-discovery0.01", Setting("discovery", 0.01)),
     ("cheetah-lag100", Setting("lag, fixed", 100.0)),
+    ("reverse-all-landmines-prob1", Setting("together", "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01, injected prob 1")),
 ])
 def test_each_friction_preset_sets_what_its_name_says(name, expected):
     cfg = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_dg-eta1"])

@@ -376,6 +376,13 @@ def _check_actor_learner(cfg) -> None:
     if actors.landmines > 0 and not is_own_task(env.id):
         raise ConfigError(f"actors.landmines={actors.landmines!r} is not allowed on env.id={env.id!r}: landmines replace "
                           "single answers of a one-step task, env=digits or env=reverse; use actors.buggy for whole batches, or 0")
+    if actors.injected_prob is not None:
+        if not (is_real_number(actors.injected_prob) and 0 < actors.injected_prob <= 1):
+            raise ConfigError(f"actors.injected_prob={actors.injected_prob!r} is not allowed: must be null (the actor's "
+                              "policy scores its injected answers) or a probability in (0, 1]")
+        if actors.landmines == 0 and actors.discovery == 0:
+            raise ConfigError(f"actors.injected_prob={actors.injected_prob!r} is not allowed without injected answers: "
+                              "set actors.landmines or actors.discovery above 0, or leave it null")
     if actors.discovery > 0 and env.id != "reverse":
         raise ConfigError(f"actors.discovery={actors.discovery!r} is not allowed on env.id={env.id!r}: discovery replaces "
                           "an answer by the correct reversal, on env=reverse only; use 0")
@@ -392,7 +399,7 @@ def _check_actor_learner(cfg) -> None:
 
 # The actors' options that change what the actor-learner loop computes, and their defaults (conf/config.yaml).
 ACTOR_DEFAULTS = {"backend": "inline", "n": 1, "lag": 0, "buggy": 0.0, "reward_noise": 0.0, "discovery": 0.0, "landmines": 0.0,
-                  "bits": None, "asynchronous": False}
+                  "injected_prob": None, "bits": None, "asynchronous": False}
 
 
 def _check_no_actor_options(cfg) -> None:

@@ -14,7 +14,8 @@ thing, decided where it belongs:
 - :class:`InjectedAnswers` (actor side, the one-step tasks): each answer, independently, replaced
   by the correct one (``discovery``: the reversal task's rare success) or by the landmine
   (``landmines``: a bug that hits single answers, as egg's injected answers do), recorded with
-  the log-probability the actor's policy gives it.
+  the log-probability the actor's policy gives it, or with a fixed one (``injected_prob``, egg's
+  convention).
 - :class:`RewardNoise` (learner side, on arrival): with probability ``rate`` a transition's
   reward becomes a fair coin in {0, 1}.
 
@@ -23,6 +24,8 @@ state a checkpoint holds, so the same command gives the same batches.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -193,18 +196,24 @@ class InjectedAnswers(TensorDictModuleBase):
     """A one-step policy whose answers are, independently per row, replaced by an injected one: with
     probability ``discovery`` by the correct answer (``correct(tensordict)``: a rare success), else with
     probability ``landmines`` by ``landmine`` (a bug that hits single answers, egg's ``bug_prob``); each
-    injected answer is recorded with the log-probability the policy gives it, and flagged beside
-    the action (``discovered``; ``landmined``, which :class:`BuggyActor` folds into ``broken``).
+    injected answer is recorded with the log-probability the policy gives it or, with ``injected_prob``
+    set, with ``log(injected_prob)`` a token (a fixed probability: egg's ``override_token_prob``, 1.0
+    in its sweeps, which lets an importance ratio see the injection), and flagged beside the action
+    (``discovered``; ``landmined``, which :class:`BuggyActor` folds into ``broken``).
 
     The draws come from the ``draw_seed`` buffer pushed with the weights (the loop pushes a new one
     with every push), so they are the learner's to checkpoint and the same on every backend.
     """
 
     def __init__(self, policy, discovery: float = 0.0, landmines: float = 0.0, landmine: torch.Tensor | None = None,
-                 correct=reversed_prompt, action_key="action", log_prob_key="action_log_prob"):
+                 correct=reversed_prompt, injected_prob: float | None = None, action_key="action",
+                 log_prob_key="action_log_prob"):
         super().__init__()
         if landmines > 0 and landmine is None:
             raise ValueError(f"landmines={landmines!r} needs a landmine answer")
+        if injected_prob is not None and not 0 < injected_prob <= 1:
+            raise ValueError(f"injected_prob={injected_prob!r} must be None or in (0, 1]")
+        self.injected_log_prob = None if injected_prob is None else math.log(injected_prob)
         self.policy, self.discovery, self.landmines, self.correct = policy, float(discovery), float(landmines), correct
         self.landmine = None if landmine is None else torch.as_tensor(landmine).clone()
         self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
@@ -245,7 +254,10 @@ class InjectedAnswers(TensorDictModuleBase):
                 answer = torch.where(by_row(discovered, action.ndim), self.correct(tensordict), answer)
             if self.landmines > 0:
                 answer = torch.where(by_row(landmined, action.ndim), self.landmine.to(action.dtype).expand_as(action), answer)
-            scored = log_prob_of(self.policy, tensordict, answer).reshape(log_prob.shape)
+            if self.injected_log_prob is None:
+                scored = log_prob_of(self.policy, tensordict, answer).reshape(log_prob.shape)
+            else:
+                scored = torch.full_like(log_prob, self.injected_log_prob)
             tensordict.set(self.action_key, answer)
             tensordict.set(self.log_prob_key, torch.where(by_row(hit, log_prob.ndim), scored, log_prob))
         return tensordict

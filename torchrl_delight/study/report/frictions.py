@@ -25,7 +25,8 @@ FAMILY = "actor_learner"
 ERROR_TASKS = ("digits", "reverse")  # their metric is the greedy error; the others' the final mean50 return
 # The frictions, each an axis of strengths: (label, the actors.* option, the lag mode it needs or None).
 AXES = (("lag, fixed", "lag", "fixed"), ("lag, uniform", "lag", "uniform"), ("buggy", "buggy", None),
-        ("landmines", "landmines", None), ("reward noise", "reward_noise", None), ("discovery", "discovery", None), ("bits", "bits", None))
+        ("landmines", "landmines", None), ("reward noise", "reward_noise", None), ("discovery", "discovery", None), ("bits", "bits", None),
+        ("injected prob", "injected_prob", None))  # not a friction: what injected answers are recorded with, which sets them apart
 # Methods in the tables' order, with their labels and colours.
 METHODS = {
     ("async_dg", 1.0): ("DG η=1", "tab:blue"), ("async_dg", 0.01): ("DG η=0.01", "tab:purple"),

@@ -398,12 +398,13 @@ class LoopState:
         self.draws.set_state(state["draws"])
 
 
-def acting_policy(task: Task, discovery: float = 0.0, landmines: float = 0.0) -> BuggyActor:
+def acting_policy(task: Task, discovery: float = 0.0, landmines: float = 0.0, injected_prob: float | None = None) -> BuggyActor:
     """The actors' policy: the learner's, copied, that can be broken (and, on one-step tasks, has single
-    answers replaced: by the correct one on reversal, by the landmine)."""
+    answers replaced: by the correct one on reversal, by the landmine; recorded with the policy's
+    log-probability, or ``injected_prob``'s)."""
     policy = copy.deepcopy(task.policy)
     if discovery > 0 or landmines > 0:
-        policy = InjectedAnswers(policy, discovery, landmines, task.landmine)
+        policy = InjectedAnswers(policy, discovery, landmines, task.landmine, injected_prob=injected_prob)
     return BuggyActor(policy, task.landmine)
 
 
@@ -447,7 +448,8 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
         groups.append((task.critic.parameters(), cfg.env.lr_value))
     optimizer = SoloAdam(groups)
 
-    acting = acting_policy(task, float(a.discovery), float(a.landmines))
+    acting = acting_policy(task, float(a.discovery), float(a.landmines),
+                           None if a.injected_prob is None else float(a.injected_prob))
     injects = isinstance(acting.policy, InjectedAnswers)  # then its draws follow a pushed seed
     template = TensorDict.from_module(acting).detach().clone()
     state = LoopState(cfg)
