@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from torchrl_delight.study.report import bootstrap_ci, find_runs, report, rolling_mean
+from torchrl_delight.study.report.stats import Cell, winner
 from torchrl_delight.study.runlog import BASE_COLUMNS
 from training import ROOT, metrics, summary, train_command, train_in_process
 
@@ -88,6 +89,7 @@ def test_table_means_counts_and_winners(synthetic_report):
     assert rows["Acrobot"]["winner"] == "no separation" and rows["Acrobot"]["gated"].n == 3
     mountaincar = rows["MountainCar (DQN, speed_height_goal)"]
     assert mountaincar["winner"] == "Vanilla"  # shorter episodes are better
+    assert winner(Cell(500.0, 500.0, 500.0, 1), Cell(20.0, 10.0, 30.0, 5), True, "pg") == "one seed"
     assert mountaincar["study"] == (102.3, 108.8)
     table = (out / "table.md").read_text()
     assert "| CartPole | Mean50 ep. length (higher is better) | 420.0 ±" in table and "(n=5)" in table

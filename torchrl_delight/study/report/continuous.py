@@ -47,7 +47,8 @@ def _pairwise(a: Cell | None, b: Cell | None, names: tuple[str, str]) -> str:
     """Which of two arms wins where their intervals separate (higher return is better): the report's verdict."""
     if a is None or b is None:
         return "n/a"
-    return {"DPG": names[0], "Vanilla": names[1]}.get(winner(a, b, True, "pg"), "no separation")
+    result = winner(a, b, True, "pg")
+    return {"DPG": names[0], "Vanilla": names[1]}.get(result, result)
 
 
 def continuous_markdown(arms: dict) -> str | None:

@@ -58,7 +58,11 @@ def summarize(runs: list[Run], column: str) -> Cell:
 
 
 def winner(gated: Cell, vanilla: Cell, higher_is_better: bool, family: str) -> str:
+    """The side whose 95% interval lies wholly beyond the other's, else "no separation"; "one seed" where
+    either side has a single run (its interval is a point: a separation would say nothing)."""
     gated_name = "DPG" if family == "pg" else "D-DQN"
+    if min(gated.n, vanilla.n) < 2:
+        return "one seed"
     if gated.low > vanilla.high:
         return gated_name if higher_is_better else "Vanilla"
     if vanilla.low > gated.high:
