@@ -8,7 +8,7 @@ from training import CONFIG_DIR, compose_config
 
 from torchrl_delight.study.cli import check, check_command_line
 from torchrl_delight.study.report import report
-from torchrl_delight.study.report.frictions import Setting, best, frictions_grid, setting_of, verdict
+from torchrl_delight.study.report.frictions import Setting, best, frictions_grid, setting_of, sizes_grid, task_of, verdict
 from torchrl_delight.study.report.runs import find_runs
 from torchrl_delight.study.report.stats import Cell
 from torchrl_delight.study.runlog import compact_record, write_summary
@@ -149,6 +149,7 @@ def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):
     ("digits-noise0.05", Setting("reward noise", 0.05)), ("reverse-discovery0.01", Setting("discovery", 0.01)),
     ("cheetah-lag100", Setting("lag, fixed", 100.0)),
     ("reverse-all-landmines-prob1", Setting("together", "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01, injected prob 1")),
+    ("reverse-kappa1-none", Setting("none", 0.0)),
 ])
 def test_each_friction_preset_sets_what_its_name_says(name, expected):
     cfg = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_dg-eta1"])
@@ -157,6 +158,20 @@ def test_each_friction_preset_sets_what_its_name_says(name, expected):
         config = cfg
 
     assert setting_of(Composed) == expected and cfg["setting"] == name
+
+
+def test_a_shaped_reversal_reward_is_a_task_of_its_own_and_stays_out_of_the_sizes_view():
+    class Run:  # what the report reads of a run
+        env = "reverse"
+
+        def __init__(self, name):
+            self.config = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_ppo"])
+
+    assert task_of(Run("reverse-kappa1-all-landmines-prob1")) == "reverse H=10 M=2 kappa=1"
+    assert task_of(Run("reverse-all-landmines-prob1")) == "reverse H=10 M=2"
+    setting = Setting("none", 0.0)
+    grid = {"reverse H=10 M=2": {setting: {}}, "reverse H=10 M=2 kappa=1": {setting: {}}}
+    assert sizes_grid(grid) == {}  # one exact-match task: nothing to compare by size
 
 
 def test_the_harder_reversal_settings_change_h_and_m_and_set_all_four_frictions():

@@ -64,8 +64,9 @@ class Setting:
 
 def task_of(run: Run) -> str:
     env = run.config.get("env", {})
-    if run.env == "reverse":
-        return f"reverse H={env.get('length')} M={env.get('vocab')}"
+    if run.env == "reverse":  # a shaped reward (kappa > 0) is another task: it pays for partly right answers
+        kappa = float(env.get("kappa") or 0.0)
+        return f"reverse H={env.get('length')} M={env.get('vocab')}" + (f" kappa={kappa:g}" if kappa else "")
     return run.env
 
 
@@ -246,10 +247,11 @@ def _reversal_size(task: str) -> tuple:
 
 def sizes_grid(grid: dict) -> dict:
     """Setting -> reversal task -> method -> runs, for the token-reversal settings trained at more than one
-    (H, M), the tasks in order of difficulty: does a gap between methods grow with the task?"""
+    (H, M), the tasks in order of difficulty: does a gap between methods grow with the task? (The exact-match
+    reward's tasks only: a shaped reward's are not the same task at another size.)"""
     by_setting = defaultdict(dict)
     for task, settings in grid.items():
-        if task.startswith("reverse "):
+        if task.startswith("reverse ") and " kappa=" not in task:
             for setting, by_method in settings.items():
                 by_setting[setting][task] = by_method
     return {setting: dict(sorted(tasks.items(), key=lambda item: _reversal_size(item[0])))
