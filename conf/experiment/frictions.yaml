@@ -10,11 +10,12 @@
 #   python train.py -m +experiment=frictions +friction=digits-none,digits-lag10,digits-lag100,digits-lag1000
 #   python train.py -m +experiment=frictions seed=0,1,2,3,4 +arm=async_dg-eta1,async_dg-eta0.01,async_pg,async_is,async_is_uncapped,async_ppo \
 #       +friction=reverse-none,reverse-lag10,reverse-buggy0.1,reverse-landmines0.1,reverse-noise0.1,reverse-discovery0.01,reverse-all,\
-#       reverse-all-landmines,reverse-all-landmines-prob1,reverse-all-landmines-H10M4,reverse-all-landmines-H20M2
+#       reverse-all-landmines,reverse-all-landmines-prob1,reverse-all-landmines-H10M4,reverse-all-landmines-H20M2,\
+#       reverse-kappa1-none,reverse-kappa1-all-landmines,reverse-kappa1-all-landmines-prob1
 #   python train.py -m +experiment=frictions +arm=async_dg-eta1,async_dg-eta0.01,async_pg,async_is,async_is_uncapped,async_ppo,async_vtrace \
 #       +friction=cartpole-none,cartpole-lag10,cartpole-lag100,cheetah-none,cheetah-lag10,cheetah-lag100
 # (reverse-all-landmines-prob1 records the injected answers with probability 1, egg's convention, where the others record
-# the actor policy's own log-probability; token reversal has no critic, so no V-trace there; the supervised floor is the digits bandit's only;
+# the actor policy's own log-probability; reverse-kappa1-* train on egg's shaped reward, the others on exact reversals; token reversal has no critic, so no V-trace there; the supervised floor is the digits bandit's only;
 # cheetah-run needs the dmc extra). Rerunning a command skips finished runs and resumes interrupted ones.
 defaults:
   - override /hydra/launcher: joblib
