@@ -174,6 +174,20 @@ def test_a_shaped_reversal_reward_is_a_task_of_its_own_and_stays_out_of_the_size
     assert sizes_grid(grid) == {}  # one exact-match task: nothing to compare by size
 
 
+def test_runs_on_another_reversal_reward_are_not_duplicates():
+    from types import SimpleNamespace
+
+    from torchrl_delight.study.report.runs import _actor_learner_identity
+
+    def run(name):
+        return SimpleNamespace(family="actor_learner", method="async_ppo",
+                               config=compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_ppo"]))
+
+    shaped, exact = run("reverse-kappa1-all-landmines-prob1"), run("reverse-all-landmines-prob1")
+    assert _actor_learner_identity(shaped) != _actor_learner_identity(exact)
+    assert _actor_learner_identity(exact) == _actor_learner_identity(run("reverse-all-landmines-prob1"))
+
+
 def test_the_harder_reversal_settings_change_h_and_m_and_set_all_four_frictions():
     cfg = compose_config(["+experiment=frictions", "+friction=reverse-all-landmines-H10M4", "+arm=async_ppo"])
     assert (cfg["env"]["name"], cfg["env"]["length"], cfg["env"]["vocab"], cfg["method"]["name"]) == ("reverse", 10, 4, "async_ppo")

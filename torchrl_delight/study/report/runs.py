@@ -177,12 +177,12 @@ def _without_duplicates(runs: list[Run], warnings: list[str]) -> list[Run]:
 
 def _actor_learner_identity(run: Run) -> tuple:
     """What else tells two actor-learner runs apart: their method (its actor term) and the task's and
-    frictions' settings (``actors.*``, the reversal's H and M); nothing for the other loops."""
+    frictions' settings (``actors.*``, the reversal's H, M and reward shaping kappa); nothing for the other loops."""
     if run.family != "actor_learner":
         return ()
     actors, env = run.config.get("actors", {}), run.config.get("env", {})
     return (run.method, tuple(sorted((k, str(v)) for k, v in actors.items() if k != "ray_address")),
-            env.get("length"), env.get("vocab"), env.get("learner_updates"))
+            env.get("length"), env.get("vocab"), env.get("kappa"), env.get("learner_updates"))
 
 
 def metric_of(env: str):
