@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_delight.study.report.runs import Run
-from torchrl_delight.study.report.stats import Cell, bootstrap_ci
+from torchrl_delight.study.report.stats import Cell, bootstrap_ci, separation
 
 FAMILY = "actor_learner"
 ERROR_TASKS = ("digits", "reverse")  # their metric is the greedy error; the others' the final mean50 return
@@ -136,18 +136,14 @@ def _text(c: Cell, error: bool) -> str:
 
 
 def verdict(a: Cell | None, b: Cell | None, lower_is_better: bool) -> str:
-    """"a" or "b" where the 95% intervals separate (the better side by the metric), else "tie"; "n/a"
-    where either has no runs, "one seed" where either has a single run (its interval is a point, so
-    a separation would say nothing): the report's rule (stats.winner's)."""
+    """"a" or "b" where the 95% intervals separate (the better side by the metric), else "tie"; "one seed"
+    where either has a single run (:func:`stats.separation`, the reports' rule); "n/a" where either has no runs."""
     if a is None or b is None:
         return "n/a"
-    if min(a.n, b.n) < 2:
-        return "one seed"
-    if a.high < b.low:
-        return "a" if lower_is_better else "b"
-    if b.high < a.low:
-        return "b" if lower_is_better else "a"
-    return "tie"
+    side = separation(a, b)  # which is above
+    if side in ("a", "b") and lower_is_better:
+        return "b" if side == "a" else "a"
+    return side
 
 
 def best(cells: dict, lower_is_better: bool) -> str:

@@ -57,14 +57,25 @@ def summarize(runs: list[Run], column: str) -> Cell:
     return Cell(mean, low, high, len(runs))
 
 
-def winner(gated: Cell, vanilla: Cell, higher_is_better: bool, family: str) -> str:
-    """The side whose 95% interval lies wholly beyond the other's, else "no separation"; "one seed" where
-    either side has a single run (its interval is a point: a separation would say nothing)."""
-    gated_name = "DPG" if family == "pg" else "D-DQN"
-    if min(gated.n, vanilla.n) < 2:
+def separation(a: Cell, b: Cell) -> str:
+    """The reports' rule: "a" where a's 95% interval lies wholly above b's, "b" where b's lies above a's, else
+    "tie"; "one seed" where either side has a single run (its interval is a point: a separation would say nothing)."""
+    if min(a.n, b.n) < 2:
         return "one seed"
-    if gated.low > vanilla.high:
-        return gated_name if higher_is_better else "Vanilla"
-    if vanilla.low > gated.high:
-        return "Vanilla" if higher_is_better else gated_name
-    return "no separation"
+    if a.low > b.high:
+        return "a"
+    if b.low > a.high:
+        return "b"
+    return "tie"
+
+
+def winner(gated: Cell, vanilla: Cell, higher_is_better: bool, family: str) -> str:
+    """The better side where the intervals separate (:func:`separation`), else "no separation" or "one seed"."""
+    side = separation(gated, vanilla)
+    if side == "tie":
+        return "no separation"
+    if side == "one seed":
+        return side
+    gated_name = "DPG" if family == "pg" else "D-DQN"
+    above, below = (gated_name, "Vanilla") if side == "a" else ("Vanilla", gated_name)
+    return above if higher_is_better else below
