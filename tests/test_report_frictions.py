@@ -8,7 +8,7 @@ from training import CONFIG_DIR, compose_config
 
 from torchrl_delight.study.cli import check, check_command_line
 from torchrl_delight.study.report import report
-from torchrl_delight.study.report.frictions import Setting, best, frictions_grid, setting_of, sizes_grid, task_of, verdict
+from torchrl_delight.study.report.frictions import Setting, Task, best, frictions_grid, setting_of, sizes_grid, sizes_markdown, task_of, verdict
 from torchrl_delight.study.report.runs import find_runs
 from torchrl_delight.study.report.stats import Cell
 from torchrl_delight.study.runlog import compact_record, write_summary
@@ -84,11 +84,11 @@ def test_runs_are_grouped_by_task_setting_and_method_none_lost_as_duplicates(swe
     runs, warnings = find_runs([sweep])
     assert warnings == [] and len(runs) == 8 * 5 * 4 + 6 * 2 + 3 * 2 + 3 * 3  # same seed, other method or friction: not duplicates
     grid = frictions_grid(runs)
-    assert list(grid) == ["cartpole", "digits", "reverse H=10 M=2", "reverse H=10 M=4", "reverse H=20 M=2"]
-    assert list(grid["digits"]) == [Setting("none", 0.0), Setting("lag, fixed", 1000.0), Setting("lag, uniform", 100.0),
+    assert list(map(str, grid)) == ["cartpole", "digits", "reverse H=10 M=2", "reverse H=10 M=4", "reverse H=20 M=2"]
+    assert list(grid[Task("digits")]) == [Setting("none", 0.0), Setting("lag, fixed", 1000.0), Setting("lag, uniform", 100.0),
                                     Setting("buggy", 0.1)]
-    assert all(len(group) == 5 for by_method in grid["digits"].values() for group in by_method.values())
-    together, with_landmines = grid["reverse H=10 M=2"]
+    assert all(len(group) == 5 for by_method in grid[Task("digits")].values() for group in by_method.values())
+    together, with_landmines = grid[Task("reverse", 10, 2)]
     assert together.axis == "together" and together.strength == "lag, fixed 10, buggy 0.1, reward noise 0.1, discovery 0.01"
     assert with_landmines.strength == "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01"
 
@@ -160,18 +160,23 @@ def test_each_friction_preset_sets_what_its_name_says(name, expected):
     assert setting_of(Composed) == expected and cfg["setting"] == name
 
 
-def test_a_shaped_reversal_reward_is_a_task_of_its_own_and_stays_out_of_the_sizes_view():
+def test_a_shaped_reversal_reward_is_a_task_of_its_own_with_a_sizes_view_of_its_own():
     class Run:  # what the report reads of a run
         env = "reverse"
 
         def __init__(self, name):
             self.config = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_ppo"])
 
-    assert task_of(Run("reverse-kappa1-all-landmines-prob1")) == "reverse H=10 M=2 kappa=1"
-    assert task_of(Run("reverse-all-landmines-prob1")) == "reverse H=10 M=2"
+    shaped, exact = task_of(Run("reverse-kappa1-all-landmines-prob1")), task_of(Run("reverse-all-landmines-prob1"))
+    assert (str(shaped), str(exact)) == ("reverse H=10 M=2 kappa=1", "reverse H=10 M=2")
+    harder = task_of(Run("reverse-kappa1-all-landmines-prob1-H20M2"))
+    assert (str(harder), harder.bits) == ("reverse H=20 M=2 kappa=1", 20.0)
     setting = Setting("none", 0.0)
-    grid = {"reverse H=10 M=2": {setting: {}}, "reverse H=10 M=2 kappa=1": {setting: {}}}
-    assert sizes_grid(grid) == {}  # one exact-match task: nothing to compare by size
+    assert sizes_grid({exact: {setting: {}}, shaped: {setting: {}}}) == {}  # one task a reward: nothing to compare by size
+    sizes = sizes_grid({exact: {setting: {"e": 1}}, shaped: {setting: {"s": 1}}, harder: {setting: {"h": 1}}})
+    assert sizes == {(1.0, setting): {shaped: {"s": 1}, harder: {"h": 1}}}  # the shaped reward's sizes, not the exact one's
+    text = "\n".join(sizes_markdown(sizes_grid({shaped: {setting: {}}, harder: {setting: {}}})))
+    assert "## Token reversal by (H, M): shaped reward kappa=1: no friction" in text and "| Method | H=10 M=2 | H=20 M=2 |" in text
 
 
 def test_runs_on_another_reversal_reward_are_not_duplicates():

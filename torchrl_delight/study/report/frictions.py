@@ -62,12 +62,40 @@ class Setting:
         return (order.index(self.axis), self.strength if isinstance(self.strength, (int, float)) else str(self.strength))
 
 
-def task_of(run: Run) -> str:
+@dataclass(frozen=True, order=True)
+class Task:
+    """What a run learns: its environment, for token reversal with the answer's length H, its vocabulary M
+    and the reward's shaping kappa (a shaped reward pays for partly right answers: another task)."""
+
+    env: str
+    length: int | None = None
+    vocab: int | None = None
+    kappa: float = 0.0
+
+    def __str__(self) -> str:
+        if self.env != "reverse":
+            return self.env
+        return f"reverse {self.size}" + (f" kappa={self.kappa:g}" if self.kappa else "")
+
+    @property
+    def size(self) -> str:
+        return f"H={self.length} M={self.vocab}"
+
+    @property
+    def bits(self) -> float:
+        """The answer's bits ``H log2 M``: a token-reversal task's difficulty."""
+        return self.length * math.log2(self.vocab)
+
+    @property
+    def error_metric(self) -> bool:
+        return self.env in ERROR_TASKS
+
+
+def task_of(run: Run) -> Task:
     env = run.config.get("env", {})
-    if run.env == "reverse":  # a shaped reward (kappa > 0) is another task: it pays for partly right answers
-        kappa = float(env.get("kappa") or 0.0)
-        return f"reverse H={env.get('length')} M={env.get('vocab')}" + (f" kappa={kappa:g}" if kappa else "")
-    return run.env
+    if run.env == "reverse":
+        return Task("reverse", int(env.get("length")), int(env.get("vocab")), float(env.get("kappa") or 0.0))
+    return Task(run.env)
 
 
 def setting_of(run: Run) -> Setting:
@@ -96,13 +124,9 @@ def label_of(method: tuple) -> str:
     return label
 
 
-def error_metric(task: str) -> bool:
-    return task.split(" ")[0] in ERROR_TASKS
-
-
 def metric_value(run: Run) -> float:
     """The run's final metric: its greedy error (digits, reversal) or its final mean50 return."""
-    if error_metric(task_of(run)):
+    if task_of(run).error_metric:
         value = run.record.get("final", {}).get("greedy_error")
         return math.nan if value is None else float(value)
     return float(run.final["mean50_return"])
@@ -187,7 +211,7 @@ def frictions_markdown(grid: dict) -> str | None:
              "tie (one seed: either side has a single run, so no interval); Δ = DG's mean minus the other's (error in percentage points). Best: the RL method with the best mean "
              "and those whose intervals overlap its (the supervised floor left out)."]
     for task, settings in grid.items():
-        error = error_metric(task)
+        error = task.error_metric
         methods = _methods(settings)
         runs = [run for by_method in settings.values() for group in by_method.values() for run in group]
         cells = {s: {m: cell(r) for m, r in by_method.items()} for s, by_method in settings.items()}
@@ -234,35 +258,33 @@ def frictions_markdown(grid: dict) -> str | None:
     return "\n".join(lines) + "\n"
 
 
-def _reversal_size(task: str) -> tuple:
-    """A token-reversal task's difficulty, for ordering: the answer's bits ``H log2 M``, then ``H``."""
-    fields = dict(part.split("=") for part in task.split(" ")[1:])
-    length, vocab = int(fields["H"]), int(fields["M"])
-    return (length * math.log2(vocab), length)
-
-
 def sizes_grid(grid: dict) -> dict:
-    """Setting -> reversal task -> method -> runs, for the token-reversal settings trained at more than one
-    (H, M), the tasks in order of difficulty: does a gap between methods grow with the task? (The exact-match
-    reward's tasks only: a shaped reward's are not the same task at another size.)"""
+    """(kappa, Setting) -> reversal Task -> method -> runs, for the token-reversal settings trained at more
+    than one (H, M) on one reward, the tasks in order of difficulty (the answer's bits, then H): does a gap
+    between methods grow with the task?"""
     by_setting = defaultdict(dict)
     for task, settings in grid.items():
-        if task.startswith("reverse ") and " kappa=" not in task:
+        if task.env == "reverse":
             for setting, by_method in settings.items():
-                by_setting[setting][task] = by_method
-    return {setting: dict(sorted(tasks.items(), key=lambda item: _reversal_size(item[0])))
-            for setting, tasks in sorted(by_setting.items(), key=lambda item: item[0].sort_key()) if len(tasks) > 1}
+                by_setting[(task.kappa, setting)][task] = by_method
+    return {key: dict(sorted(tasks.items(), key=lambda item: (item[0].bits, item[0].length)))
+            for key, tasks in sorted(by_setting.items(), key=lambda item: (item[0][0], item[0][1].sort_key())) if len(tasks) > 1}
+
+
+def _sizes_title(key: tuple) -> str:
+    kappa, setting = key
+    return (f"shaped reward kappa={kappa:g}: " if kappa else "") + setting.label
 
 
 def sizes_markdown(sizes: dict) -> list[str]:
     """The token-reversal settings trained at several (H, M): a row per method, a column per task."""
     lines = []
-    for setting, tasks in sizes.items():
+    for key, tasks in sizes.items():
         methods = _methods(tasks)
-        lines += ["", f"## Token reversal by (H, M): {setting.label}", "",
+        lines += ["", f"## Token reversal by (H, M): {_sizes_title(key)}", "",
                   "Greedy error per method (rows) and task (columns, by the answer's bits H log2 M); n/a where a "
                   "method did not run.", ""]
-        header = ["Method", *(task.replace("reverse ", "") for task in tasks)]
+        header = ["Method", *(task.size for task in tasks)]
         lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for method in methods:
             row = [label_of(method), *(_text(cell(by_method[method]), True) if method in by_method else "n/a"
@@ -307,7 +329,7 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
         panels = _panels(settings)
         plt = pyplot()
         fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True)
-        error = error_metric(task)
+        error = task.error_metric
         for ax, (axis, on_axis) in zip(axes[0], panels):
             positions = list(range(len(on_axis))) if axis in (TOGETHER, NONE) else [float(s.strength) for s in on_axis]
             if axis.startswith("lag"):
@@ -324,7 +346,7 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
             ax.set_ylabel("greedy error (%)" if error else "final mean50 return", fontsize=8)
             ax.tick_params(labelsize=7)
         axes[0][0].legend(fontsize=6)
-        paths.append(save(fig, out / f"frictions_{task.replace(' ', '_').replace('=', '')}.png"))
+        paths.append(save(fig, out / f"frictions_{str(task).replace(' ', '_').replace('=', '')}.png"))
     paths.append(plot_sizes(sizes_grid(grid), out))
     return [path for path in paths if path is not None]
 
@@ -338,13 +360,13 @@ def plot_sizes(sizes: dict, out: Path) -> Path | None:
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.4), squeeze=False, sharey=True)
-    for ax, (setting, tasks) in zip(axes[0], sizes.items()):
+    for ax, (key, tasks) in zip(axes[0], sizes.items()):
         ax.set_yscale("symlog", linthresh=1)
         for method in _methods(tasks):
             points = [(x, cell(by_method[method])) for x, by_method in enumerate(tasks.values()) if method in by_method]
             _draw_method(ax, method, points, scale=100)
-        ax.set_xticks(range(len(tasks)), [task.replace("reverse ", "") for task in tasks], fontsize=7)
-        ax.set_title(f"token reversal by (H, M)\n{setting.label}", fontsize=7)
+        ax.set_xticks(range(len(tasks)), [task.size for task in tasks], fontsize=7)
+        ax.set_title(f"token reversal by (H, M)\n{_sizes_title(key)}", fontsize=7)
         ax.set_ylabel("greedy error (%)", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0][0].legend(fontsize=6)
