@@ -149,7 +149,10 @@ def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):
     ("digits-noise0.05", Setting("reward noise", 0.05)), ("reverse-discovery0.01", Setting("discovery", 0.01)),
     ("cheetah-lag100", Setting("lag, fixed", 100.0)),
     ("reverse-all-landmines-prob1", Setting("together", "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01, injected prob 1")),
-    ("reverse-kappa1-none", Setting("none", 0.0)),
+    ("reverse-kappa1-none", Setting("none", 0.0)), ("reverse-kappa1-lag10", Setting("lag, fixed", 10.0)),
+    ("reverse-kappa1-noise0.1", Setting("reward noise", 0.1)),
+    ("reverse-kappa1-landmines0.1-prob1", Setting("together", "landmines 0.1, injected prob 1")),
+    ("reverse-kappa1-discovery0.01-prob1", Setting("together", "discovery 0.01, injected prob 1")),
 ])
 def test_each_friction_preset_sets_what_its_name_says(name, expected):
     cfg = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_dg-eta1"])
@@ -216,6 +219,18 @@ def test_the_documented_slices_expand_to_one_new_run_directory_each(tmp_path):
     assert check(["-m", "+experiment=frictions", "seed=0", arms, reverse, where], CONFIG_DIR).actions == {"new": 10 * 6}
     control = "+friction=cartpole-none,cartpole-lag10,cartpole-lag100,cheetah-none,cheetah-lag10,cheetah-lag100"
     assert check(["-m", "+experiment=frictions", "seed=0", f"{arms},async_vtrace", control, where], CONFIG_DIR).actions == {"new": 6 * 7}
+
+
+def test_every_friction_setting_is_named_by_its_file_and_each_shaped_one_checks(tmp_path):
+    files = sorted((CONFIG_DIR / "friction").glob("*.yaml"))
+    for path in files:
+        cfg = compose_config(["+experiment=frictions", f"+friction={path.stem}", "+arm=async_pg"])
+        assert cfg["setting"] == path.stem, path.name  # the run directory's name: two files must not share one
+    shaped = [path.stem for path in files if path.stem.startswith("reverse-kappa1-")]
+    assert len(shaped) == 9  # none, all four (two recordings, three sizes), each friction alone
+    checked = check(["-m", "+experiment=frictions", "seed=0", "+arm=async_dg-eta1", f"+friction={','.join(shaped)}",
+                     f"hydra.sweep.dir={tmp_path}"], CONFIG_DIR)
+    assert checked.actions == {"new": len(shaped)}
 
 
 @pytest.mark.slow  # 520 configs checked, about 12 s
