@@ -130,7 +130,7 @@ def test_report_tables_verdicts_diagnostics_and_figures(sweep, tmp_path):
     # The setting trained at three (H, M), the tasks by the answer's bits (10, then 20, the shorter answer first):
     # one table, DG's error and the twin's per task; the whole-batch bug's setting ran at one size, so no table.
     assert text.count("## Token reversal by (H, M)") == 1
-    sizes = text.split("## Token reversal by (H, M): together: lag, fixed 10, landmines 0.1")[1]
+    sizes = text.split("## Token reversal by (H, M): exact-match reward: together: lag, fixed 10, landmines 0.1")[1]
     assert "| Method | H=10 M=2 | H=10 M=4 | H=20 M=2 |" in sizes
     assert "| DG η=1 | 50.0% ± 0.0 [50.0, 50.0] (n=1) | 10.0% ± 0.0 [10.0, 10.0] (n=1) | 30.0% ± 0.0 [30.0, 30.0] (n=1) |" in sizes
     assert "| PG (ungated) | 60.0% ±" in sizes and sizes.count("| 60.0% ±") == 3

@@ -12,6 +12,7 @@ control tasks (higher is better).
 from __future__ import annotations
 
 import math
+import textwrap
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -273,7 +274,7 @@ def sizes_grid(grid: dict) -> dict:
 
 def _sizes_title(key: tuple) -> str:
     kappa, setting = key
-    return (f"shaped reward kappa={kappa:g}: " if kappa else "") + setting.label
+    return (f"shaped reward kappa={kappa:g}" if kappa else "exact-match reward") + f": {setting.label}"
 
 
 def sizes_markdown(sizes: dict) -> list[str]:
@@ -366,7 +367,7 @@ def plot_sizes(sizes: dict, out: Path) -> Path | None:
             points = [(x, cell(by_method[method])) for x, by_method in enumerate(tasks.values()) if method in by_method]
             _draw_method(ax, method, points, scale=100)
         ax.set_xticks(range(len(tasks)), [task.size for task in tasks], fontsize=7)
-        ax.set_title(f"token reversal by (H, M)\n{_sizes_title(key)}", fontsize=7)
+        ax.set_title("token reversal by (H, M)\n" + "\n".join(textwrap.wrap(_sizes_title(key), 60)), fontsize=7)
         ax.set_ylabel("greedy error (%)", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0][0].legend(fontsize=6)
