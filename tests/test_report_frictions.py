@@ -227,7 +227,7 @@ def test_every_friction_setting_is_named_by_its_file_and_each_shaped_one_checks(
         cfg = compose_config(["+experiment=frictions", f"+friction={path.stem}", "+arm=async_pg"])
         assert cfg["setting"] == path.stem, path.name  # the run directory's name: two files must not share one
     shaped = [path.stem for path in files if path.stem.startswith("reverse-kappa1-")]
-    assert len(shaped) == 9  # none, all four (two recordings, three sizes), each friction alone
+    assert len(shaped) == 10  # none, all four (two recordings, three sizes), each friction alone, landmines with discoveries
     checked = check(["-m", "+experiment=frictions", "seed=0", "+arm=async_dg-eta1", f"+friction={','.join(shaped)}",
                      f"hydra.sweep.dir={tmp_path}"], CONFIG_DIR)
     assert checked.actions == {"new": len(shaped)}

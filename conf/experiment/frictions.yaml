@@ -13,7 +13,8 @@
 #       reverse-all-landmines,reverse-all-landmines-prob1,reverse-all-landmines-H10M4,reverse-all-landmines-H20M2,\
 #       reverse-kappa1-none,reverse-kappa1-all-landmines,reverse-kappa1-all-landmines-prob1,\
 #       reverse-kappa1-all-landmines-prob1-H10M4,reverse-kappa1-all-landmines-prob1-H20M2,\
-#       reverse-kappa1-lag10,reverse-kappa1-landmines0.1-prob1,reverse-kappa1-noise0.1,reverse-kappa1-discovery0.01-prob1
+#       reverse-kappa1-lag10,reverse-kappa1-landmines0.1-prob1,reverse-kappa1-noise0.1,reverse-kappa1-discovery0.01-prob1,\
+#       reverse-kappa1-landmines0.1-discovery0.01-prob1
 #   python train.py -m +experiment=frictions +arm=async_dg-eta1,async_dg-eta0.01,async_pg,async_is,async_is_uncapped,async_ppo,async_vtrace \
 #       +friction=cartpole-none,cartpole-lag10,cartpole-lag100,cheetah-none,cheetah-lag10,cheetah-lag100
 # (reverse-all-landmines-prob1 records the injected answers with probability 1, egg's convention, where the others record
