@@ -146,6 +146,7 @@ def test_verdict_rule():
     assert verdict(a, b) == "DG" and verdict(b, a) == "other"
     assert verdict(a, Cell(8, 7, 9.5, 5)) == "tie"
     assert verdict(a, None) == "n/a"
+    assert verdict(a, Cell(1, 1, 1, 1)) == "one seed"  # a single run's interval is a point: no verdict
     assert Arm("ppo_dg", 0.01, 1).label == "DG η=0.01, 1 epoch" and Arm("ppo", None, "ppo").label == "PPO"
 
 
@@ -199,3 +200,14 @@ def test_a_real_run_records_its_curve_and_late_diagnostics_after_a_resume_too(tm
     resumed = _check_record(tmp_path / "cut")
     for key in ("curve", "late", "curve_diagnostics"):  # the episodes before the resume count
         assert resumed[key] == full[key], key
+
+
+def test_a_single_seed_gets_no_verdict_and_is_counted_apart(tmp_path):
+    root = tmp_path / "loop"
+    for (method, eta, epochs), final in ARMS.items():
+        fake_loop_run(root, "pendulum", method, eta, epochs, 0, final)  # one seed each: intervals are points
+    report([root], tmp_path / "out")
+    text = (tmp_path / "out" / "ppo_loop.md").read_text()
+    header, *rows = _table(text.split("Verdicts")[1], "Task")
+    assert rows[0][1] == "one seed" and rows[0][2] == "-200.0"  # the margin is still shown
+    assert "- **DG η=1 vs PPO**: DG beats PPO on 0 of 0 tasks, ties on 0, loses on 0 (1 with one seed of an arm)." in text

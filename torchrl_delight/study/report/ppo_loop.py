@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from torchrl_delight.study.report.runs import Run
-from torchrl_delight.study.report.stats import Cell, curve_band, summarize
+from torchrl_delight.study.report.stats import Cell, curve_band, separation, summarize
 from torchrl_delight.study.runlog import compact_record
 
 METHODS = ("ppo", "ppo_dg", "ppo_pg")
@@ -108,15 +108,12 @@ def comparisons(arms: dict) -> list[tuple[Arm, Arm]]:
 
 
 def verdict(dg: Cell | None, other: Cell | None) -> str:
-    """"DG" or the other arm where the 95% intervals separate (higher return is better), else "tie":
-    the report's rule (stats.winner's); "n/a" where either arm has no runs."""
+    """"DG" or "other" where the 95% intervals separate (higher return is better), else "tie"; "one seed"
+    where either arm has a single run (:func:`stats.separation`, the reports' rule); "n/a" where either has none."""
     if dg is None or other is None:
         return "n/a"
-    if dg.low > other.high:
-        return "DG"
-    if other.low > dg.high:
-        return "other"
-    return "tie"
+    side = separation(dg, other)
+    return {"a": "DG", "b": "other"}.get(side, side)
 
 
 def _cells(arms: dict) -> dict:
@@ -176,7 +173,8 @@ def ppo_loop_markdown(arms: dict) -> str | None:
         for dg, other in pairs:
             count = counts[(dg, other)]
             compared = count["DG"] + count["tie"] + count["other"]
-            missing = f" ({count['n/a']} without both arms)" if count["n/a"] else ""
+            missing = "".join(f" ({count[key]} {why})" for key, why in (("n/a", "without both arms"),
+                                                                         ("one seed", "with one seed of an arm")) if count[key])
             lines.append(f"- **{dg.label} vs {other.label}**: DG beats {other.label} on {count['DG']} of "
                          f"{compared} tasks, ties on {count['tie']}, loses on {count['other']}{missing}.")
     lines += ["", "Late diagnostics: each over the run's last 50 episodes, averaged over its seeds "
