@@ -8,7 +8,7 @@ from training import CONFIG_DIR, compose_config
 
 from torchrl_delight.study.cli import check, check_command_line
 from torchrl_delight.study.report import report
-from torchrl_delight.study.report.frictions import Setting, Task, best, frictions_grid, setting_of, sizes_grid, sizes_markdown, task_of, verdict
+from torchrl_delight.study.report.frictions import Setting, Task, _panels, best, frictions_grid, setting_of, sizes_grid, sizes_markdown, task_of, verdict
 from torchrl_delight.study.report.runs import find_runs
 from torchrl_delight.study.report.stats import Cell
 from torchrl_delight.study.runlog import compact_record, write_summary
@@ -148,11 +148,11 @@ def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):
     ("digits-uniform10", Setting("lag, uniform", 10.0)), ("digits-buggy0.3", Setting("buggy", 0.3)),
     ("digits-noise0.05", Setting("reward noise", 0.05)), ("reverse-discovery0.01", Setting("discovery", 0.01)),
     ("cheetah-lag100", Setting("lag, fixed", 100.0)),
-    ("reverse-all-landmines-prob1", Setting("together", "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01, injected prob 1")),
+    ("reverse-all-landmines-prob1", Setting("together", "lag, fixed 10, landmines 0.1, reward noise 0.1, discovery 0.01", 1.0)),
     ("reverse-kappa1-none", Setting("none", 0.0)), ("reverse-kappa1-lag10", Setting("lag, fixed", 10.0)),
     ("reverse-kappa1-noise0.1", Setting("reward noise", 0.1)),
-    ("reverse-kappa1-landmines0.1-prob1", Setting("together", "landmines 0.1, injected prob 1")),
-    ("reverse-kappa1-discovery0.01-prob1", Setting("together", "discovery 0.01, injected prob 1")),
+    ("reverse-kappa1-landmines0.1-prob1", Setting("landmines", 0.1, 1.0)),
+    ("reverse-kappa1-discovery0.01-prob1", Setting("discovery", 0.01, 1.0)),
 ])
 def test_each_friction_preset_sets_what_its_name_says(name, expected):
     cfg = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_dg-eta1"])
@@ -239,3 +239,17 @@ def test_the_frictions_preset_checks_every_run_it_would_train(tmp_path):
     # x 8 arms x 5 seeds, each its own run directory
     assert check(["-m", "+experiment=frictions", f"hydra.sweep.dir={tmp_path}"], CONFIG_DIR).actions == {"new": 13 * 8 * 5}
     assert check_command_line(["-m", "+experiment=frictions", "+friction=digits-none", "seed=0"], CONFIG_DIR) == 8
+
+
+def test_recording_injected_answers_sets_a_run_apart_but_is_not_a_friction():
+    alone, recorded = Setting("landmines", 0.1), Setting("landmines", 0.1, 1.0)
+    assert recorded.label == "landmines 0.1, injected prob 1" and alone.label == "landmines 0.1" and alone != recorded
+    assert Setting("together", "lag, fixed 10, discovery 0.01", 1.0).label == "together: lag, fixed 10, discovery 0.01, injected prob 1"
+    none, together = Setting("none", 0.0), Setting("together", "lag, fixed 10, discovery 0.01", 1.0)
+    panels = _panels({none: {}, recorded: {}, alone: {}, Setting("landmines", 0.3): {}, together: {}})
+    # one panel per recording on the landmines axis (the same strength twice would share a point), each from no friction
+    assert panels == [
+        ("landmines", "landmines", [none, alone, Setting("landmines", 0.3)]),
+        ("landmines", "landmines, injected prob 1", [none, recorded]),
+        ("together", "together", [none, together]),
+    ]

@@ -26,8 +26,7 @@ FAMILY = "actor_learner"
 ERROR_TASKS = ("digits", "reverse")  # their metric is the greedy error; the others' the final mean50 return
 # The frictions, each an axis of strengths: (label, the actors.* option, the lag mode it needs or None).
 AXES = (("lag, fixed", "lag", "fixed"), ("lag, uniform", "lag", "uniform"), ("buggy", "buggy", None),
-        ("landmines", "landmines", None), ("reward noise", "reward_noise", None), ("discovery", "discovery", None), ("bits", "bits", None),
-        ("injected prob", "injected_prob", None))  # not a friction: what injected answers are recorded with, which sets them apart
+        ("landmines", "landmines", None), ("reward noise", "reward_noise", None), ("discovery", "discovery", None), ("bits", "bits", None))
 # Methods in the tables' order, with their labels and colours.
 METHODS = {
     ("async_dg", 1.0): ("DG η=1", "tab:blue"), ("async_dg", 0.01): ("DG η=0.01", "tab:purple"),
@@ -45,22 +44,29 @@ TOGETHER = "together"
 
 @dataclass(frozen=True, order=True)
 class Setting:
-    """What a run's actors do: ``axis`` NONE, an AXES label, or TOGETHER (``strength`` then names them)."""
+    """What a run's actors do: ``axis`` NONE, an AXES label, or TOGETHER (``strength`` then names them);
+    ``recorded``, the probability a token the injected answers are recorded with (``actors.injected_prob``,
+    egg's convention), or None where the actor records its policy's own. Not a friction: it sets a run apart."""
 
     axis: str
     strength: object
+    recorded: float | None = None
 
     @property
     def label(self) -> str:
         if self.axis == NONE:
             return "no friction"
-        if self.axis == TOGETHER:
-            return f"together: {self.strength}"
-        return f"{self.axis} {self.strength:g}"
+        base = f"together: {self.strength}" if self.axis == TOGETHER else f"{self.axis} {self.strength:g}"
+        return base + self.recorded_suffix
+
+    @property
+    def recorded_suffix(self) -> str:
+        return "" if self.recorded is None else f", injected prob {self.recorded:g}"
 
     def sort_key(self):
         order = [NONE, *(label for label, _, _ in AXES), TOGETHER]
-        return (order.index(self.axis), self.strength if isinstance(self.strength, (int, float)) else str(self.strength))
+        strength = self.strength if isinstance(self.strength, (int, float)) else str(self.strength)
+        return (order.index(self.axis), self.recorded is not None, strength)
 
 
 @dataclass(frozen=True, order=True)
@@ -107,11 +113,12 @@ def setting_of(run: Run) -> Setting:
         if value in (None, 0, 0.0) or (mode is not None and actors.get("lag_mode", "fixed") != mode):
             continue
         active.append((label, float(value)))
+    recorded = None if actors.get("injected_prob") is None else float(actors["injected_prob"])
     if not active:
         return Setting(NONE, 0.0)
     if len(active) == 1:
-        return Setting(*active[0])
-    return Setting(TOGETHER, ", ".join(f"{label} {value:g}" for label, value in active))
+        return Setting(*active[0], recorded)
+    return Setting(TOGETHER, ", ".join(f"{label} {value:g}" for label, value in active), recorded)
 
 
 def method_of(run: Run) -> tuple:
@@ -294,19 +301,20 @@ def sizes_markdown(sizes: dict) -> list[str]:
     return lines
 
 
-def _panels(settings: dict) -> list[tuple[str, list[Setting]]]:
-    """Each friction axis with runs, with the no-friction setting as its strength 0; the settings of
-    several frictions together on a panel of their own."""
+def _panels(settings: dict) -> list[tuple[str, str, list[Setting]]]:
+    """(axis, title, settings): each friction axis with runs, with the no-friction setting as its strength 0,
+    a panel for each way the injected answers are recorded (two on one axis would share its strengths);
+    the settings of several frictions together on a panel of their own."""
     panels = []
     none = [s for s in settings if s.axis == NONE]
     for label, _, _ in AXES:
-        on_axis = [s for s in settings if s.axis == label]
-        if on_axis:
-            panels.append((label, none + sorted(on_axis, key=Setting.sort_key)))
+        on_axis = sorted((s for s in settings if s.axis == label), key=Setting.sort_key)
+        for suffix in dict.fromkeys(s.recorded_suffix for s in on_axis):
+            panels.append((label, label + suffix, none + [s for s in on_axis if s.recorded_suffix == suffix]))
     together = [s for s in settings if s.axis == TOGETHER]
     if together:
-        panels.append((TOGETHER, none + together))
-    return panels or [(NONE, none)]
+        panels.append((TOGETHER, TOGETHER, none + together))
+    return panels or [(NONE, NONE, none)]
 
 
 def _draw_method(ax, method: tuple, points: list[tuple[float, Cell]], scale: float) -> None:
@@ -331,7 +339,7 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
         plt = pyplot()
         fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True)
         error = task.error_metric
-        for ax, (axis, on_axis) in zip(axes[0], panels):
+        for ax, (axis, title, on_axis) in zip(axes[0], panels):
             positions = list(range(len(on_axis))) if axis in (TOGETHER, NONE) else [float(s.strength) for s in on_axis]
             if axis.startswith("lag"):
                 ax.set_xscale("symlog", linthresh=10)
@@ -342,7 +350,7 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
                 _draw_method(ax, method, points, scale=100 if error else 1)
             if axis in (TOGETHER, NONE):
                 ax.set_xticks(positions, [s.label.replace("together: ", "").replace(", ", "\n") for s in on_axis], fontsize=6)
-            ax.set_title(f"{task}: {axis}", fontsize=9)
+            ax.set_title(f"{task}: {title}", fontsize=9)
             ax.set_xlabel("learner updates of lag" if axis.startswith("lag") else "strength" if axis not in (TOGETHER, NONE) else "", fontsize=8)
             ax.set_ylabel("greedy error (%)" if error else "final mean50 return", fontsize=8)
             ax.tick_params(labelsize=7)
