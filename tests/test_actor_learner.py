@@ -14,7 +14,7 @@ from torchrl_delight.study.config import ConfigError, validate
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.envs.tasks import is_own_task, task_params
 from torchrl_delight.study.trainers import actor_learner
-from torchrl_delight.study.trainers.actor_learner import group_advantage, learner_losses, make_task
+from torchrl_delight.study.trainers.actor_learner import group_advantage, injected_diagnostics, learner_losses, make_task
 from torchrl_delight.study.trainers.actor_terms import delight_term, importance_term, ppo_term, vtrace_advantage
 from torchrl_delight.study.trainers.losses import gae_advantages, td1_returns
 
@@ -285,6 +285,38 @@ def test_landmines_hit_single_answers_at_their_rate(tmp_path):
     broken = [float(r["broken_fraction"]) for r in metrics(tmp_path)]
     assert all(0 < b < 1 for b in broken), broken  # single answers, not whole batches
     assert abs(sum(broken) / len(broken) - 0.2) < 0.05
+
+
+@pytest.mark.parametrize("tokens", [0, 3])
+def test_injected_diagnostics_average_over_the_injected_terms_alone(tokens):
+    torch.manual_seed(0)
+    shape = (4, 5, tokens) if tokens else (4, 5)
+    advantage, weight = torch.randn(shape), torch.rand(shape)
+    broken = torch.zeros(4, 5, dtype=torch.bool)
+    broken[1, 2] = broken[3, 0] = True
+    flat = TensorDict({"broken": broken, "discovered": torch.zeros(4, 5, dtype=torch.bool)}, batch_size=[4, 5])
+    out = injected_diagnostics(flat, advantage, weight)
+    picked = [(1, 2), (3, 0)]
+    assert out["advantage_mean_broken"] == pytest.approx(torch.stack([advantage[i] for i in picked]).mean().item())
+    assert out["gate_mean_broken"] == pytest.approx(torch.stack([weight[i] for i in picked]).mean().item())
+    assert math.isnan(out["advantage_mean_discovered"]) and math.isnan(out["gate_mean_discovered"])  # none discovered
+    ungated = injected_diagnostics(flat.exclude("discovered"), advantage, None)
+    assert set(ungated) == {"advantage_mean_broken", "advantage_mean_discovered"}
+    assert math.isnan(ungated["advantage_mean_discovered"])  # the batch has no such flag
+
+
+def test_a_landmine_run_logs_the_gate_on_the_landmines(tmp_path):
+    """The gate's weight on the injected terms alone, beside the batch's: what the report reads to say whether the
+    gate keeps or drops a friction's samples."""
+    train_in_process(tmp_path / "dg", "env=digits", "method=async_dg", "updates=10", "actors.landmines=0.2")
+    train_in_process(tmp_path / "is", "env=digits", "method=async_is", "updates=10", "actors.landmines=0.2")
+    rows = metrics(tmp_path / "dg")
+    on_landmines = [float(r["gate_mean_broken"]) for r in rows]
+    assert all(0 < w < 1 for w in on_landmines) and on_landmines != [float(r["gate_mean"]) for r in rows]
+    late = summary(tmp_path / "dg")["late"]
+    assert {"gate_mean_broken", "advantage_mean_broken"} <= set(late) and "gate_mean_discovered" not in late
+    ungated = summary(tmp_path / "is")["late"]  # no gate: the landmines' advantage alone
+    assert "gate_mean_broken" not in ungated and "advantage_mean_broken" in ungated
 
 
 def test_injected_answers_recorded_at_probability_one_are_stale_to_the_learner(tmp_path):

@@ -21,9 +21,10 @@ ARMS = [("async_dg", 1.0), ("async_dg", 0.01), ("async_pg", 1.0), ("async_is", 1
         ("async_ppo", 1.0), ("async_vtrace", 1.0), ("async_supervised", 1.0)]
 
 
-def fake_run(root, setting, method, eta, seed, error, env="digits", actors=None, env_extra=None, updates=300, ret=None):
+def fake_run(root, setting, method, eta, seed, error, env="digits", actors=None, env_extra=None, updates=300, ret=None,
+             columns=None):
     """A finished actor-learner run: metrics rows evaluated every 100 updates (NaN between), the last
-    evaluation ``error``, and the summary RunBook.finish writes for them."""
+    evaluation ``error``, ``columns`` (name -> value at an update) beside, and the summary RunBook.finish writes for them."""
     run_dir = root / setting / method / f"eta={eta}" / f"seed={seed}"
     run_dir.mkdir(parents=True)
     rows = []
@@ -36,6 +37,7 @@ def fake_run(root, setting, method, eta, seed, error, env="digits", actors=None,
             "version_lag_mean": (actors or {}).get("lag", 0), "version_lag_max": (actors or {}).get("lag", 0),
             "staleness_mean": 0.01, "staleness_max": 0.5, "importance_ratio_mean": 1.0, "importance_ratio_max": 3.0,
             "gate_mean": 0.5 if method == "async_dg" else math.nan, "loss_actor": -0.1, "loss_critic": 0.1,
+            **{name: at(update) for name, at in (columns or {}).items()},
         }.items()})
     config = {"env": {"name": env, "reward_shaping": "none", **(env_extra or {})},
               "method": {"name": method, "family": "actor_learner", "gate": "none" if method == "async_pg" else "sigmoid"},
@@ -127,6 +129,7 @@ def test_report_tables_verdicts_diagnostics_and_figures(sweep, tmp_path):
     # Diagnostics: the late version lag, the staleness, and updates a second (300 updates in 1.5 s).
     assert "| lag, fixed 1000 | IS capped | 1e+03 | 1e+03 | 0.01 | 0.5 | 3 | – | 200 |" in text
     assert "| DG η=1 | 200 | 20 |" in text
+    assert "The injected terms alone" not in text  # no run logged them
     # The setting trained at three (H, M), the tasks by the answer's bits (10, then 20, the shorter answer first):
     # one table, DG's error and the twin's per task; the whole-batch bug's setting ran at one size, so no table.
     assert text.count("## Token reversal by (H, M)") == 1
@@ -134,6 +137,24 @@ def test_report_tables_verdicts_diagnostics_and_figures(sweep, tmp_path):
     assert "| Method | H=10 M=2 | H=10 M=4 | H=20 M=2 |" in sizes
     assert "| DG η=1 | 50.0% ± 0.0 [50.0, 50.0] (n=1) | 10.0% ± 0.0 [10.0, 10.0] (n=1) | 30.0% ± 0.0 [30.0, 30.0] (n=1) |" in sizes
     assert "| PG (ungated) | 60.0% ±" in sizes and sizes.count("| 60.0% ±") == 3
+
+
+def test_the_injected_terms_advantage_and_gate_are_tabled_early_and_late(tmp_path):
+    root, landmines = tmp_path / "frictions", {"landmines": 0.1}
+    size = {"length": 10, "vocab": 2}
+    gated = {"advantage_mean_broken": lambda update: 0.5, "gate_mean_broken": lambda update: 0.9 if update <= 3 else 0.2}
+    for seed in SEEDS[:2]:
+        fake_run(root, "reverse-landmines0.1", "async_dg", 1.0, seed, 0.1, env="reverse", env_extra=size, actors=landmines,
+                 columns=gated)
+        fake_run(root, "reverse-landmines0.1", "async_is", 1.0, seed, 0.5, env="reverse", env_extra=size, actors=landmines,
+                 columns={"advantage_mean_broken": lambda update: -0.25})
+        fake_run(root, "reverse-none", "async_dg", 1.0, seed, 0.1, env="reverse", env_extra=size)
+    report([root], tmp_path / "out")
+    text = (tmp_path / "out" / "frictions.md").read_text()
+    # 300 updates: the first curve point is the mean of the first 3 (0.9), the late window the last 50 (0.2).
+    assert "| landmines 0.1 | DG η=1 | 0.5 | 0.5 | 0.9 | 0.2 | – | – | – | – |" in text
+    assert "| landmines 0.1 | IS capped | -0.25 | -0.25 | – | – | – | – | – | – |" in text  # no gate
+    assert "| no friction | DG η=1 | 0.5 | 0.5 |" not in text.split("The injected terms alone")[1]  # nothing injected
 
 
 def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):

@@ -211,8 +211,10 @@ LATE_COLUMNS = (
     "surprisal_negative_fraction", "surprisal_clipped_fraction", "td_error_abs_mean", "staleness_mean", "staleness_max",
     "backward_fraction", "greedy_error",
     "version_lag_mean", "version_lag_max", "importance_ratio_mean", "importance_ratio_max",
+    "advantage_mean_broken", "gate_mean_broken", "advantage_mean_discovered", "gate_mean_discovered",
 )
-CURVE_DIAGNOSTICS = ("gate_mean", "staleness_mean", "staleness_max")
+CURVE_DIAGNOSTICS = ("gate_mean", "staleness_mean", "staleness_max", "advantage_mean_broken", "gate_mean_broken",
+                     "advantage_mean_discovered", "gate_mean_discovered")
 # Metrics evaluated now and then (NaN between evaluations): the record's "final" keeps each one's last value.
 EVALUATED_COLUMNS = ("greedy_error",)
 

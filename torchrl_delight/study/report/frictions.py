@@ -38,6 +38,9 @@ DG_METHODS = (("async_dg", 1.0), ("async_dg", 0.01))
 # DG's references in the verdicts: exact importance weighting first (the paper's headline), then the rest.
 REFERENCES = (("async_is", None), ("async_is_uncapped", None), ("async_ppo", None), ("async_vtrace", None), ("async_pg", None))
 DIAGNOSTICS = ("version_lag_mean", "version_lag_max", "staleness_mean", "staleness_max", "importance_ratio_max", "gate_mean")
+# The same over the injected terms alone (a broken actor's or a landmine's, and the discovered answers), early
+# (the summary's first curve point: the first 1% of the run) and late, where a run logged them.
+INJECTED = ("advantage_mean_broken", "gate_mean_broken", "advantage_mean_discovered", "gate_mean_discovered")
 NONE = "none"
 TOGETHER = "together"
 
@@ -257,6 +260,7 @@ def frictions_markdown(grid: dict) -> str | None:
                 group = by_method[method]
                 late = [_number(_mean([run.record.get("late", {}).get(column) for run in group])) for column in DIAGNOSTICS]
                 lines.append("| " + " | ".join([setting.label, label_of(method), *late, f"{updates_per_second(group):.0f}"]) + " |")
+        lines += injected_markdown(settings, methods)
         lines += ["", "Learner updates a second per method, over all its runs on the task:", "",
                   "| Method | updates/s | runs |", "|---|---|---|"]
         for method in methods:
@@ -264,6 +268,33 @@ def frictions_markdown(grid: dict) -> str | None:
             lines.append(f"| {label_of(method)} | {updates_per_second(group):.0f} | {len(group)} |")
     lines += sizes_markdown(sizes_grid(grid))
     return "\n".join(lines) + "\n"
+
+
+def injected_markdown(settings: dict, methods: list) -> list[str]:
+    """The advantage and gate weight of the injected terms alone, early and late, per setting and method whose
+    runs logged them; nothing where none did."""
+    def value(run: Run, column: str, early: bool):
+        if early:
+            points = run.record.get("curve_diagnostics", {}).get(column) or [None]
+            return points[0]
+        return run.record.get("late", {}).get(column)
+
+    rows = []
+    for setting, by_method in settings.items():
+        for method in methods:
+            group = by_method.get(method, [])
+            if not any(column in run.record.get("late", {}) for run in group for column in INJECTED):
+                continue
+            numbers = [_number(_mean([value(run, column, early) for run in group])) for column in INJECTED
+                       for early in (True, False)]
+            rows.append("| " + " | ".join([setting.label, label_of(method), *numbers]) + " |")
+    if not rows:
+        return []
+    header = ["Setting", "Method", *(f"{column} {when}" for column in INJECTED for when in ("early", "late"))]
+    return ["", "The injected terms alone (a broken actor's or a landmine's: broken; the discovered answers), their "
+            "advantage and gate weight averaged over the run's first 1% of updates (early) and its last 50 (late), "
+            "over its seeds (– where a method has no gate or a run no such term):", "",
+            "| " + " | ".join(header) + " |", "|" + "---|" * len(header), *rows]
 
 
 def sizes_grid(grid: dict) -> dict:

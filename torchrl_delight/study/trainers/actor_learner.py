@@ -57,6 +57,7 @@ COLUMNS = [
     "loss_actor", "loss_critic", "version_lag_mean", "version_lag_max", "staleness_mean", "staleness_max",
     "importance_ratio_mean", "importance_ratio_max", "broken_fraction", "noised_fraction", "discovered_fraction",
     "greedy_error", "backward_fraction",
+    "advantage_mean_broken", "gate_mean_broken", "advantage_mean_discovered", "gate_mean_discovered",
 ]
 # The loop's stream of the seeds it pushes to the actors (sampling, injected answers) starts from seed + this.
 DRAW_SEED_OFFSET = 6_571
@@ -259,6 +260,22 @@ class Losses:
     diagnostics: dict
 
 
+def injected_diagnostics(flat: TensorDictBase, advantage: torch.Tensor, weight: torch.Tensor | None) -> dict:
+    """The mean advantage and, for a gated term, the mean gate weight over the batch's injected terms: those of a
+    broken actor or a landmine (``broken``) and the discovered answers (``discovered``); NaN where there are none.
+    What the gate does with a friction's own samples, which the batch-wide ``gate_mean`` dilutes."""
+    out = {}
+    for flag in ("broken", "discovered"):
+        mask = flat.get(flag, None)
+        if mask is not None:
+            mask = mask.reshape(*mask.shape, *(1,) * (advantage.ndim - mask.ndim)).expand_as(advantage)
+        picked = mask is not None and bool(mask.any())
+        out[f"advantage_mean_{flag}"] = advantage.detach()[mask].mean().item() if picked else math.nan
+        if weight is not None:
+            out[f"gate_mean_{flag}"] = weight.detach()[mask].mean().item() if picked else math.nan
+    return out
+
+
 def learner_losses(task: Task, method: DictConfig, batch: TensorDictBase, version: int, gamma: float,
                    eta: float, clip: float | None) -> Losses:
     """The learner's losses on ``batch`` (``[actors, ..., T]``, time last) at learner version ``version``.
@@ -310,6 +327,7 @@ def learner_losses(task: Task, method: DictConfig, batch: TensorDictBase, versio
     else:  # supervised: cross-entropy on the label
         loss = supervised_term(task.log_prob(flat, flat.get("label")))
     diagnostics.setdefault("backward_fraction", 1.0)  # every term but the Kondo gate's: a backward on every step
+    diagnostics.update(injected_diagnostics(flat, advantage, parts["weight"] if term == "delight" else None))
     stale = (log_prob.detach() - behaviour).abs()
     lag = (version - flat.get(VERSION_KEY)).to(torch.float64)
     ratio = importance_ratio(log_prob, behaviour)
@@ -512,4 +530,4 @@ class _Closing:
         self.actors.shutdown()
 
 
-__all__ = ["COLUMNS", "Task", "group_advantage", "learner_losses", "make_task", "train_actor_learner"]
+__all__ = ["COLUMNS", "Task", "group_advantage", "injected_diagnostics", "learner_losses", "make_task", "train_actor_learner"]
