@@ -299,7 +299,8 @@ def test_injected_diagnostics_average_over_the_injected_terms_alone(tokens):
     picked = [(1, 2), (3, 0)]
     assert out["advantage_mean_broken"] == pytest.approx(torch.stack([advantage[i] for i in picked]).mean().item())
     assert out["gate_mean_broken"] == pytest.approx(torch.stack([weight[i] for i in picked]).mean().item())
-    assert math.isnan(out["advantage_mean_discovered"]) and math.isnan(out["gate_mean_discovered"])  # none discovered
+    assert out["gated_advantage_mean_broken"] == pytest.approx(torch.stack([weight[i] * advantage[i] for i in picked]).mean().item())
+    assert all(math.isnan(out[f"{stat}_mean_discovered"]) for stat in ("advantage", "gate", "gated_advantage"))  # none discovered
     ungated = injected_diagnostics(flat.exclude("discovered"), advantage, None)
     assert set(ungated) == {"advantage_mean_broken", "advantage_mean_discovered"}
     assert math.isnan(ungated["advantage_mean_discovered"])  # the batch has no such flag

@@ -204,6 +204,9 @@ def read_metrics(path: Path) -> list[dict]:
 # and late diagnostics read where only the summaries are kept (a clean checkout commits no metrics.csv).
 CURVE_POINTS = 100
 CURVE_KEYS = ("curve", "curve_diagnostics")  # their lists are written one per line (write_summary)
+# The actor-learner loop's statistics over the injected terms alone: a broken actor's or a landmine's, the discovered.
+INJECTED_FLAGS, INJECTED_STATS = ("broken", "discovered"), ("advantage", "gate", "gated_advantage")
+INJECTED_COLUMNS = tuple(f"{stat}_mean_{flag}" for flag in INJECTED_FLAGS for stat in INJECTED_STATS)
 # Diagnostics averaged over the last WINDOW episodes ("late"), where the run logged them; and
 # every loss_* column. Those in CURVE_DIAGNOSTICS are also kept at the curve's points.
 LATE_COLUMNS = (
@@ -211,10 +214,9 @@ LATE_COLUMNS = (
     "surprisal_negative_fraction", "surprisal_clipped_fraction", "td_error_abs_mean", "staleness_mean", "staleness_max",
     "backward_fraction", "greedy_error",
     "version_lag_mean", "version_lag_max", "importance_ratio_mean", "importance_ratio_max",
-    "advantage_mean_broken", "gate_mean_broken", "advantage_mean_discovered", "gate_mean_discovered",
+    *INJECTED_COLUMNS,
 )
-CURVE_DIAGNOSTICS = ("gate_mean", "staleness_mean", "staleness_max", "advantage_mean_broken", "gate_mean_broken",
-                     "advantage_mean_discovered", "gate_mean_discovered")
+CURVE_DIAGNOSTICS = ("gate_mean", "staleness_mean", "staleness_max", *INJECTED_COLUMNS)
 # Metrics evaluated now and then (NaN between evaluations): the record's "final" keeps each one's last value.
 EVALUATED_COLUMNS = ("greedy_error",)
 

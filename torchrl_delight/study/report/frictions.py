@@ -21,6 +21,7 @@ import numpy as np
 
 from torchrl_delight.study.report.runs import Run
 from torchrl_delight.study.report.stats import Cell, bootstrap_ci, separation
+from torchrl_delight.study.runlog import INJECTED_FLAGS, INJECTED_STATS
 
 FAMILY = "actor_learner"
 ERROR_TASKS = ("digits", "reverse")  # their metric is the greedy error; the others' the final mean50 return
@@ -38,9 +39,6 @@ DG_METHODS = (("async_dg", 1.0), ("async_dg", 0.01))
 # DG's references in the verdicts: exact importance weighting first (the paper's headline), then the rest.
 REFERENCES = (("async_is", None), ("async_is_uncapped", None), ("async_ppo", None), ("async_vtrace", None), ("async_pg", None))
 DIAGNOSTICS = ("version_lag_mean", "version_lag_max", "staleness_mean", "staleness_max", "importance_ratio_max", "gate_mean")
-# The same over the injected terms alone (a broken actor's or a landmine's, and the discovered answers), early
-# (the summary's first curve point: the first 1% of the run) and late, where a run logged them.
-INJECTED = ("advantage_mean_broken", "gate_mean_broken", "advantage_mean_discovered", "gate_mean_discovered")
 NONE = "none"
 TOGETHER = "together"
 
@@ -271,29 +269,32 @@ def frictions_markdown(grid: dict) -> str | None:
 
 
 def injected_markdown(settings: dict, methods: list) -> list[str]:
-    """The advantage and gate weight of the injected terms alone, early and late, per setting and method whose
-    runs logged them; nothing where none did."""
+    """Per setting, method and kind of injected term its runs logged (INJECTED_FLAGS): the terms' mean advantage,
+    gate weight and gated advantage, early (the summary's first curve point: the run's first 1%) and late (its
+    last 50 updates), over seeds; nothing where no run logged them."""
     def value(run: Run, column: str, early: bool):
         if early:
-            points = run.record.get("curve_diagnostics", {}).get(column) or [None]
-            return points[0]
+            return (run.record.get("curve_diagnostics", {}).get(column) or [None])[0]
         return run.record.get("late", {}).get(column)
 
     rows = []
     for setting, by_method in settings.items():
         for method in methods:
             group = by_method.get(method, [])
-            if not any(column in run.record.get("late", {}) for run in group for column in INJECTED):
-                continue
-            numbers = [_number(_mean([value(run, column, early) for run in group])) for column in INJECTED
-                       for early in (True, False)]
-            rows.append("| " + " | ".join([setting.label, label_of(method), *numbers]) + " |")
+            for flag in INJECTED_FLAGS:
+                if not any(f"advantage_mean_{flag}" in run.record.get("late", {}) for run in group):
+                    continue
+                numbers = [_number(_mean([value(run, f"{stat}_mean_{flag}", early) for run in group]))
+                           for stat in INJECTED_STATS for early in (True, False)]
+                rows.append("| " + " | ".join([setting.label, label_of(method), flag, *numbers]) + " |")
     if not rows:
         return []
-    header = ["Setting", "Method", *(f"{column} {when}" for column in INJECTED for when in ("early", "late"))]
-    return ["", "The injected terms alone (a broken actor's or a landmine's: broken; the discovered answers), their "
-            "advantage and gate weight averaged over the run's first 1% of updates (early) and its last 50 (late), "
-            "over its seeds (– where a method has no gate or a run no such term):", "",
+    header = ["Setting", "Method", "terms", *(f"{stat.replace('_', ' ')} {when}" for stat in INJECTED_STATS
+                                              for when in ("early", "late"))]
+    return ["", "The injected terms alone (broken: a broken actor's or a landmine's; discovered: the discovered answers): "
+            "their mean advantage A, gate weight w and gated advantage w A (the sign of the push on the injected "
+            "answer's log-probability), over the run's first 1% of updates (early) and its last 50 (late), averaged "
+            "over its seeds (– where a method has no gate):", "",
             "| " + " | ".join(header) + " |", "|" + "---|" * len(header), *rows]
 
 

@@ -46,6 +46,7 @@ from torchrl_delight.study.envs import describe
 from torchrl_delight.study.envs.digits import DigitsBandit
 from torchrl_delight.study.envs.reversal import TokenReversal
 from torchrl_delight.study.envs.tasks import check_task_params, is_own_task, task_params
+from torchrl_delight.study.runlog import INJECTED_COLUMNS, INJECTED_FLAGS
 from torchrl_delight.study.trainers.actor_terms import (
     delight_term, importance_ratio, importance_term, kondo_term, ppo_term, supervised_term, vtrace_advantage,
 )
@@ -57,7 +58,7 @@ COLUMNS = [
     "loss_actor", "loss_critic", "version_lag_mean", "version_lag_max", "staleness_mean", "staleness_max",
     "importance_ratio_mean", "importance_ratio_max", "broken_fraction", "noised_fraction", "discovered_fraction",
     "greedy_error", "backward_fraction",
-    "advantage_mean_broken", "gate_mean_broken", "advantage_mean_discovered", "gate_mean_discovered",
+    *INJECTED_COLUMNS,
 ]
 # The loop's stream of the seeds it pushes to the actors (sampling, injected answers) starts from seed + this.
 DRAW_SEED_OFFSET = 6_571
@@ -261,18 +262,23 @@ class Losses:
 
 
 def injected_diagnostics(flat: TensorDictBase, advantage: torch.Tensor, weight: torch.Tensor | None) -> dict:
-    """The mean advantage and, for a gated term, the mean gate weight over the batch's injected terms: those of a
-    broken actor or a landmine (``broken``) and the discovered answers (``discovered``); NaN where there are none.
-    What the gate does with a friction's own samples, which the batch-wide ``gate_mean`` dilutes."""
+    """Over the batch's injected terms, those of a broken actor or a landmine (``broken``) and the discovered
+    answers (``discovered``): the mean advantage and, for a gated term, the mean gate weight ``w`` and the mean
+    gated advantage ``w A``, the push the term's log-probability gets (its sign: towards the injected answer or
+    away); NaN where there are none. What the gate does with a friction's own samples, which the batch-wide
+    ``gate_mean`` dilutes: a mean ``w`` can be small while the few terms it keeps decide the sign of ``w A``."""
     out = {}
-    for flag in ("broken", "discovered"):
+    advantage = advantage.detach()
+    for flag in INJECTED_FLAGS:
         mask = flat.get(flag, None)
         if mask is not None:
             mask = mask.reshape(*mask.shape, *(1,) * (advantage.ndim - mask.ndim)).expand_as(advantage)
         picked = mask is not None and bool(mask.any())
-        out[f"advantage_mean_{flag}"] = advantage.detach()[mask].mean().item() if picked else math.nan
+        out[f"advantage_mean_{flag}"] = advantage[mask].mean().item() if picked else math.nan
         if weight is not None:
-            out[f"gate_mean_{flag}"] = weight.detach()[mask].mean().item() if picked else math.nan
+            w = weight.detach()
+            out[f"gate_mean_{flag}"] = w[mask].mean().item() if picked else math.nan
+            out[f"gated_advantage_mean_{flag}"] = (w * advantage)[mask].mean().item() if picked else math.nan
     return out
 
 
