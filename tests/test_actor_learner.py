@@ -299,8 +299,11 @@ def test_injected_diagnostics_average_over_the_injected_terms_alone(tokens):
     picked = [(1, 2), (3, 0)]
     assert out["advantage_mean_broken"] == pytest.approx(torch.stack([advantage[i] for i in picked]).mean().item())
     assert out["gate_mean_broken"] == pytest.approx(torch.stack([weight[i] for i in picked]).mean().item())
-    assert out["gated_advantage_mean_broken"] == pytest.approx(torch.stack([weight[i] * advantage[i] for i in picked]).mean().item())
-    assert all(math.isnan(out[f"{stat}_mean_discovered"]) for stat in ("advantage", "gate", "gated_advantage"))  # none discovered
+    pushes = torch.stack([weight[i] * advantage[i] for i in picked])
+    assert out["push_toward_mean_broken"] == pytest.approx(pushes.clamp_min(0).mean().item())
+    assert out["push_away_mean_broken"] == pytest.approx((-pushes).clamp_min(0).mean().item())
+    assert out["push_toward_mean_broken"] - out["push_away_mean_broken"] == pytest.approx(pushes.mean().item())
+    assert all(math.isnan(out[f"{stat}_mean_discovered"]) for stat in ("advantage", "gate", "push_toward", "push_away"))
     ungated = injected_diagnostics(flat.exclude("discovered"), advantage, None)
     assert set(ungated) == {"advantage_mean_broken", "advantage_mean_discovered"}
     assert math.isnan(ungated["advantage_mean_discovered"])  # the batch has no such flag

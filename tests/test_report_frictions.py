@@ -143,7 +143,7 @@ def test_the_injected_terms_advantage_and_gate_are_tabled_early_and_late(tmp_pat
     root, landmines = tmp_path / "frictions", {"landmines": 0.1}
     size = {"length": 10, "vocab": 2}
     gated = {"advantage_mean_broken": lambda update: 0.5, "gate_mean_broken": lambda update: 0.9 if update <= 3 else 0.2,
-             "gated_advantage_mean_broken": lambda update: 0.1}
+             "push_toward_mean_broken": lambda update: 0.1, "push_away_mean_broken": lambda update: 0.3}
     for seed in SEEDS[:2]:
         fake_run(root, "reverse-landmines0.1", "async_dg", 1.0, seed, 0.1, env="reverse", env_extra=size, actors=landmines,
                  columns=gated)
@@ -154,8 +154,8 @@ def test_the_injected_terms_advantage_and_gate_are_tabled_early_and_late(tmp_pat
     text = (tmp_path / "out" / "frictions.md").read_text()
     # 300 updates: the first curve point is the mean of the first 3 (0.9), the late window the last 50 (0.2).
     injected = text.split("The injected terms alone")[1]
-    assert "| landmines 0.1 | DG η=1 | broken | 0.5 | 0.5 | 0.9 | 0.2 | 0.1 | 0.1 |" in injected
-    assert "| landmines 0.1 | IS capped | broken | -0.25 | -0.25 | – | – | – | – |" in injected  # no gate
+    assert "| landmines 0.1 | DG η=1 | broken | 0.5 | 0.5 | 0.9 | 0.2 | 0.1 | 0.1 | 0.3 | 0.3 |" in injected
+    assert "| landmines 0.1 | IS capped | broken | -0.25 | -0.25 | – | – | – | – | – | – |" in injected  # no gate
     assert "discovered |" not in injected and "| no friction |" not in injected  # nothing of theirs injected
 
 

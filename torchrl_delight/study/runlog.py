@@ -205,7 +205,7 @@ def read_metrics(path: Path) -> list[dict]:
 CURVE_POINTS = 100
 CURVE_KEYS = ("curve", "curve_diagnostics")  # their lists are written one per line (write_summary)
 # The actor-learner loop's statistics over the injected terms alone: a broken actor's or a landmine's, the discovered.
-INJECTED_FLAGS, INJECTED_STATS = ("broken", "discovered"), ("advantage", "gate", "gated_advantage")
+INJECTED_FLAGS, INJECTED_STATS = ("broken", "discovered"), ("advantage", "gate", "push_toward", "push_away")
 INJECTED_COLUMNS = tuple(f"{stat}_mean_{flag}" for flag in INJECTED_FLAGS for stat in INJECTED_STATS)
 # Diagnostics averaged over the last WINDOW episodes ("late"), where the run logged them; and
 # every loss_* column. Those in CURVE_DIAGNOSTICS are also kept at the curve's points.

@@ -292,9 +292,9 @@ def injected_markdown(settings: dict, methods: list) -> list[str]:
     header = ["Setting", "Method", "terms", *(f"{stat.replace('_', ' ')} {when}" for stat in INJECTED_STATS
                                               for when in ("early", "late"))]
     return ["", "The injected terms alone (broken: a broken actor's or a landmine's; discovered: the discovered answers): "
-            "their mean advantage A, gate weight w and gated advantage w A (the sign of the push on the injected "
-            "answer's log-probability), over the run's first 1% of updates (early) and its last 50 (late), averaged "
-            "over its seeds (– where a method has no gate):", "",
+            "their mean advantage A, gate weight w and push towards the injected answer, max(w A, 0), and away from it, "
+            "max(-w A, 0) (the ungated twin's w is 1), over the run's first 1% of updates (early) and its last 50 "
+            "(late), averaged over its seeds (– where a method has no gate):", "",
             "| " + " | ".join(header) + " |", "|" + "---|" * len(header), *rows]
 
 

@@ -263,10 +263,10 @@ class Losses:
 
 def injected_diagnostics(flat: TensorDictBase, advantage: torch.Tensor, weight: torch.Tensor | None) -> dict:
     """Over the batch's injected terms, those of a broken actor or a landmine (``broken``) and the discovered
-    answers (``discovered``): the mean advantage and, for a gated term, the mean gate weight ``w`` and the mean
-    gated advantage ``w A``, the push the term's log-probability gets (its sign: towards the injected answer or
-    away); NaN where there are none. What the gate does with a friction's own samples, which the batch-wide
-    ``gate_mean`` dilutes: a mean ``w`` can be small while the few terms it keeps decide the sign of ``w A``."""
+    answers (``discovered``): the mean advantage and, for a gated term, the mean gate weight ``w`` and the mean push
+    each way, ``max(w A, 0)`` (towards the injected answer) and ``max(-w A, 0)`` (away from it); NaN where there are
+    none. What the gate does with a friction's own samples, which the batch-wide ``gate_mean`` dilutes: a gate that
+    keeps the injected terms of positive advantage and drops the others leaves the push towards them standing."""
     out = {}
     advantage = advantage.detach()
     for flag in INJECTED_FLAGS:
@@ -277,8 +277,10 @@ def injected_diagnostics(flat: TensorDictBase, advantage: torch.Tensor, weight: 
         out[f"advantage_mean_{flag}"] = advantage[mask].mean().item() if picked else math.nan
         if weight is not None:
             w = weight.detach()
+            push = (w * advantage)[mask] if picked else None
             out[f"gate_mean_{flag}"] = w[mask].mean().item() if picked else math.nan
-            out[f"gated_advantage_mean_{flag}"] = (w * advantage)[mask].mean().item() if picked else math.nan
+            out[f"push_toward_mean_{flag}"] = push.clamp_min(0).mean().item() if picked else math.nan
+            out[f"push_away_mean_{flag}"] = (-push).clamp_min(0).mean().item() if picked else math.nan
     return out
 
 
