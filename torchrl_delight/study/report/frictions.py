@@ -270,8 +270,8 @@ def frictions_markdown(grid: dict) -> str | None:
 
 def injected_markdown(settings: dict, methods: list) -> list[str]:
     """Per setting, method and kind of injected term its runs logged (INJECTED_FLAGS): the terms' mean advantage,
-    gate weight and gated advantage, early (the summary's first curve point: the run's first 1%) and late (its
-    last 50 updates), over seeds; nothing where no run logged them."""
+    gate weight and pushes, early (at the summary's first curve point, the run's first 1%: the trailing mean of 50
+    updates, updates 51-100 of 10,000) and late (its last 50 updates), over seeds; nothing where no run logged them."""
     def value(run: Run, column: str, early: bool):
         if early:
             return (run.record.get("curve_diagnostics", {}).get(column) or [None])[0]
@@ -293,8 +293,8 @@ def injected_markdown(settings: dict, methods: list) -> list[str]:
                                               for when in ("early", "late"))]
     return ["", "The injected terms alone (broken: a broken actor's or a landmine's; discovered: the discovered answers): "
             "their mean advantage A, gate weight w and push towards the injected answer, max(w A, 0), and away from it, "
-            "max(-w A, 0) (the ungated twin's w is 1), over the run's first 1% of updates (early) and its last 50 "
-            "(late), averaged over its seeds (– where a method has no gate):", "",
+            "max(-w A, 0) (the ungated twin's w is 1), over the 50 updates up to the run's first 1% (early: updates 51-100 "
+            "of 10,000) and its last 50 (late), averaged over its seeds (– where a method has no gate):", "",
             "| " + " | ".join(header) + " |", "|" + "---|" * len(header), *rows]
 
 
