@@ -38,7 +38,7 @@ from torchrl.envs import TransformedEnv
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
 
-from torchrl_delight.gate import gate_diagnostics
+from torchrl_delight.gate import gate_diagnostics, masked_mean
 from torchrl_delight.study.actors.backends import make_actors
 from torchrl_delight.study.actors.frictions import Breakage, BuggyActor, InjectedAnswers, RewardNoise, WeightHistory, quantise
 from torchrl_delight.study.config import surprisal_clip
@@ -267,20 +267,21 @@ def injected_diagnostics(flat: TensorDictBase, advantage: torch.Tensor, weight: 
     each way, ``max(w A, 0)`` (towards the injected answer) and ``max(-w A, 0)`` (away from it); NaN where there are
     none. What the gate does with a friction's own samples, which the batch-wide ``gate_mean`` dilutes: a gate that
     keeps the injected terms of positive advantage and drops the others leaves the push towards them standing."""
-    out = {}
     advantage = advantage.detach()
+    columns = {"advantage": advantage}
+    if weight is not None:
+        push = weight.detach() * advantage
+        columns.update(gate=weight.detach(), push_toward=push.clamp_min(0), push_away=(-push).clamp_min(0))
+    values = torch.stack(list(columns.values()))
+    out = {}
     for flag in INJECTED_FLAGS:
         mask = flat.get(flag, None)
-        if mask is not None:
-            mask = mask.reshape(*mask.shape, *(1,) * (advantage.ndim - mask.ndim)).expand_as(advantage)
-        picked = mask is not None and bool(mask.any())
-        out[f"advantage_mean_{flag}"] = advantage[mask].mean().item() if picked else math.nan
-        if weight is not None:
-            w = weight.detach()
-            push = (w * advantage)[mask] if picked else None
-            out[f"gate_mean_{flag}"] = w[mask].mean().item() if picked else math.nan
-            out[f"push_toward_mean_{flag}"] = push.clamp_min(0).mean().item() if picked else math.nan
-            out[f"push_away_mean_{flag}"] = (-push).clamp_min(0).mean().item() if picked else math.nan
+        if mask is None or not bool(mask.any()):
+            means = [math.nan] * len(columns)
+        else:  # one reduction for every statistic: a flag per answer covers its tokens
+            mask = mask.reshape(*mask.shape, *(1,) * (advantage.ndim - mask.ndim))
+            means = masked_mean(values, mask, group_dims=1).tolist()
+        out.update({f"{stat}_mean_{flag}": mean for stat, mean in zip(columns, means)})
     return out
 
 
