@@ -33,6 +33,8 @@ actors:                  # the actor-learner loop only (method=async_*; docs/tra
   landmines: 0.0         # env=digits|reverse: the chance that an answer is replaced by the landmine (all zeros)
   injected_prob: null    # a discovered or landmine answer recorded with this probability a token (null: its policy's)
   bits: null             # the actors' weights quantised to this many bits (1-16); null: full precision
+  exclude_broken: none   # a diagnostic: the learner, told which answers are broken, leaves them out of the group mean
+                         # (baseline), of the loss (loss) or of both (both); none: it is not told
   asynchronous: false    # process | ray: each actor's batch as it is ready, the lag natural (measured, not set)
   ray_address: null      # ray: a running cluster's address (null: RAY_ADDRESS, else a local ray.init())
 logger: csv              # csv: metrics.csv only | tensorboard: metrics.csv plus TensorBoard events

@@ -21,10 +21,10 @@ from torchrl_delight.study.trainers.losses import gae_advantages, td1_returns
 METHODS = ["async_dg", "async_pg", "async_is", "async_is_uncapped", "async_ppo", "async_vtrace"]
 
 
-def task_and_batch(env="cartpole", actors=2, stale=True, seed=0):
+def task_and_batch(env="cartpole", actors=2, stale=True, seed=0, overrides=()):
     """A task's learner and one batch its actors collected with the learner's first weights; with ``stale``,
     the learner's policy then moved away from the actors' (a few random steps), as after a lag."""
-    cfg = compose_config([f"env={env}", "method=async_dg", f"seed={seed}"])
+    cfg = compose_config([f"env={env}", "method=async_dg", f"seed={seed}", *overrides])
     torch.manual_seed(seed)
     info = describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {}))
     task = make_task(cfg, info)
@@ -156,6 +156,34 @@ def test_group_advantage_subtracts_each_groups_mean():
     reward = torch.tensor([1.0, 0.0, 0.0, 1.0, 1.0, 1.0]).reshape(6, 1, 1)
     group = torch.tensor([0, 0, 0, 7, 7, 3]).reshape(6, 1)
     assert group_advantage(reward, group).flatten().tolist() == pytest.approx([2 / 3, -1 / 3, -1 / 3, 0, 0, 0])
+    counted = torch.tensor([True, False, True, True, False, False]).reshape(6, 1)  # the third group counts none
+    assert group_advantage(reward, group, counted).flatten().tolist() == pytest.approx([0.5, -0.5, -0.5, 0, 0, 1])
+
+
+def test_excluding_the_broken_answers_makes_the_loss_blind_to_them():
+    """``actors.exclude_broken``: with ``both`` the broken answers' actions and rewards change nothing; with ``loss``
+    their actions change nothing and their rewards still move the baseline; with ``none`` both count."""
+    cfg, task, batch = task_and_batch("reverse", actors=1, stale=False, overrides=["env.kappa=1"])  # shaped: rewards vary
+    broken = torch.zeros(batch.shape, dtype=torch.bool)
+    broken.view(-1)[::3] = True
+    batch.set("broken", broken)
+    method = compose_config(["env=reverse", "method=async_pg"]).method
+    other_actions, other_rewards = batch.clone(), batch.clone()
+    other_actions.get("action")[broken] = 1 - other_actions.get("action")[broken]
+    other_rewards.get(("next", "reward"))[broken] += 1.0
+
+    def loss(data, exclude):
+        return learner_losses(task, method, data.clone(), 1, 1.0, 1.0, None, exclude).actor.item()
+
+    assert batch.get(("next", "reward")).std() > 0
+
+    assert loss(other_actions, "both") == pytest.approx(loss(batch, "both"))
+    assert loss(other_rewards, "both") == pytest.approx(loss(batch, "both"))
+    assert loss(other_actions, "loss") == pytest.approx(loss(batch, "loss"))
+    assert loss(other_rewards, "loss") != pytest.approx(loss(batch, "loss"))
+    assert loss(other_actions, "none") != pytest.approx(loss(batch, "none"))
+    assert loss(other_rewards, "none") != pytest.approx(loss(batch, "none"))
+    assert loss(batch, "baseline") != pytest.approx(loss(batch, "none"))
 
 
 def assert_refused_in_one_line(overrides, message):
@@ -178,6 +206,11 @@ def assert_refused_in_one_line(overrides, message):
     (["env=digits", "actors.landmines=0.1", "actors.injected_prob=1.5"], "actors.injected_prob=1.5 is not allowed: must be null"),
     (["env=digits", "actors.injected_prob=1.0"], "actors.injected_prob=1.0 is not allowed without injected answers"),
     (["actors.bits=0"], "actors.bits=0 is not allowed: must be null (full precision) or an integer from 1 to 16"),
+    (["env=reverse", "actors.exclude_broken=all"], "actors.exclude_broken='all' is not allowed: choose one of none, baseline"),
+    (["env=reverse", "actors.exclude_broken=loss"], "actors.exclude_broken='loss' is not allowed without broken answers"),
+    (["env=digits", "actors.landmines=0.1", "actors.exclude_broken=baseline"],
+     "actors.exclude_broken='baseline' is not allowed on env.id='digits'"),
+    (["method=dpg", "actors.exclude_broken=loss"], "actors.exclude_broken='loss' is not allowed with method=dpg"),
     (["actors.backend=mpi"], "actors.backend='mpi' is not allowed: choose one of inline, process, ray"),
     (["actors.n=0"], "actors.n=0 is not allowed: must be a positive integer"),
     (["actors.asynchronous=true"], "actors.asynchronous=true is not allowed with actors.backend=inline"),
@@ -197,6 +230,8 @@ def test_bad_actor_learner_settings_are_refused_in_one_line(overrides, message):
 @pytest.mark.parametrize("overrides", [
     ["env=digits", "method=async_supervised"], ["env=reverse", "method=async_dg", "actors.discovery=0.01", "actors.landmines=0.1"],
     ["env=digits", "method=async_ppo", "actors.landmines=0.1", "actors.injected_prob=1.0"],
+    ["env=digits", "method=async_dg", "actors.buggy=0.1", "actors.exclude_broken=loss"],
+    ["env=reverse", "method=async_pg", "actors.landmines=0.1", "actors.exclude_broken=both"],
     ["env=cartpole", "method=async_vtrace", "actors.lag=100", "actors.lag_mode=uniform", "actors.bits=8"],
     ["env=dmc_cheetah_run", "method=async_ppo"], ["env=lunarlander", "method=async_is_uncapped"],
 ])

@@ -40,6 +40,7 @@ class ConfigError(ValueError):
 ACTOR_TERMS = ("delight", "importance", "ppo", "vtrace", "supervised")
 ACTOR_BACKENDS = ("inline", "process", "ray")
 LAG_MODES = ("fixed", "uniform")
+EXCLUDE_BROKEN = ("none", "baseline", "loss", "both")
 MAX_ACTOR_BITS = 16
 # The Kondo gate (method.gate=kondo): the loops whose delight term takes it, and the options that choose its kept set.
 KONDO_FAMILIES = ("ppo_pg", "actor_learner")
@@ -386,6 +387,14 @@ def _check_actor_learner(cfg) -> None:
     if actors.discovery > 0 and env.id != "reverse":
         raise ConfigError(f"actors.discovery={actors.discovery!r} is not allowed on env.id={env.id!r}: discovery replaces "
                           "an answer by the correct reversal, on env=reverse only; use 0")
+    _choice("actors.exclude_broken", actors.exclude_broken, EXCLUDE_BROKEN)
+    if actors.exclude_broken != "none":
+        if actors.landmines == 0 and actors.buggy == 0:
+            raise ConfigError(f"actors.exclude_broken={actors.exclude_broken!r} is not allowed without broken answers: "
+                              "set actors.landmines or actors.buggy above 0, or use none")
+        if actors.exclude_broken != "loss" and env.id != "reverse":
+            raise ConfigError(f"actors.exclude_broken={actors.exclude_broken!r} is not allowed on env.id={env.id!r}: the "
+                              "group-mean baseline is token reversal's (the other tasks learn a critic); use loss or none")
     if actors.bits is not None and not (_is_integer(actors.bits) and 1 <= actors.bits <= MAX_ACTOR_BITS):
         raise ConfigError(f"actors.bits={actors.bits!r} is not allowed: must be null (full precision) or an integer "
                           f"from 1 to {MAX_ACTOR_BITS}")
@@ -399,7 +408,7 @@ def _check_actor_learner(cfg) -> None:
 
 # The actors' options that change what the actor-learner loop computes, and their defaults (conf/config.yaml).
 ACTOR_DEFAULTS = {"backend": "inline", "n": 1, "lag": 0, "buggy": 0.0, "reward_noise": 0.0, "discovery": 0.0, "landmines": 0.0,
-                  "injected_prob": None, "bits": None, "asynchronous": False}
+                  "injected_prob": None, "bits": None, "asynchronous": False, "exclude_broken": "none"}
 
 
 def _check_no_actor_options(cfg) -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from torchrl_delight.study.config import ACTOR_DEFAULTS
 from torchrl_delight.study.runlog import METRICS_FILE, SUMMARY_FILE, read_metrics, read_summary
 
 RECORD_KEYS = ("curve", "late", "curve_diagnostics", "final")
@@ -181,7 +182,9 @@ def _actor_learner_identity(run: Run) -> tuple:
     if run.family != "actor_learner":
         return ()
     actors, env = run.config.get("actors", {}), run.config.get("env", {})
-    return (run.method, tuple(sorted((k, str(v)) for k, v in actors.items() if k != "ray_address")),
+    # An option at its default is left out: a summary written before the option existed holds no such key.
+    set_options = ((k, v) for k, v in actors.items() if k != "ray_address" and not (k in ACTOR_DEFAULTS and v == ACTOR_DEFAULTS[k]))
+    return (run.method, tuple(sorted((k, str(v)) for k, v in set_options)),
             env.get("length"), env.get("vocab"), env.get("kappa"), env.get("learner_updates"))
 
 

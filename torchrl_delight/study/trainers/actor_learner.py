@@ -243,12 +243,20 @@ def _reversal_task(cfg: DictConfig, info: dict) -> Task:
 # --- The learner -------------------------------------------------------------------------------------------------------
 
 
-def group_advantage(reward: torch.Tensor, group: torch.Tensor) -> torch.Tensor:
-    """``r - mean(r over its group)``: each answer's reward less its prompt group's mean (``group`` ids, any shape of ``reward``'s leading dims)."""
+def group_advantage(reward: torch.Tensor, group: torch.Tensor, counted: torch.Tensor | None = None) -> torch.Tensor:
+    """``r - mean(r over its group)``: each answer's reward less its prompt group's mean (``group`` ids, any shape of
+    ``reward``'s leading dims); with ``counted`` (a mask like ``group``), the mean over the group's counted answers
+    alone (0 for a group with none)."""
     flat_reward, ids = reward.reshape(-1), group.reshape(-1)
     _, inverse = torch.unique(ids, return_inverse=True)
-    sums = torch.zeros(int(inverse.max()) + 1, dtype=reward.dtype).index_add_(0, inverse, flat_reward)
-    counts = torch.bincount(inverse).to(reward.dtype)
+    size = int(inverse.max()) + 1
+    if counted is None:
+        sums = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, flat_reward)
+        counts = torch.bincount(inverse).to(reward.dtype)
+    else:
+        kept = counted.reshape(-1).to(reward.dtype)
+        sums = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, flat_reward * kept)
+        counts = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, kept).clamp_min(1)
     return (flat_reward - (sums / counts)[inverse]).reshape(reward.shape)
 
 
@@ -286,11 +294,13 @@ def injected_diagnostics(flat: TensorDictBase, advantage: torch.Tensor, weight: 
 
 
 def learner_losses(task: Task, method: DictConfig, batch: TensorDictBase, version: int, gamma: float,
-                   eta: float, clip: float | None) -> Losses:
+                   eta: float, clip: float | None, exclude_broken: str = "none") -> Losses:
     """The learner's losses on ``batch`` (``[actors, ..., T]``, time last) at learner version ``version``.
 
     The critic's loss, the advantage and the batch are the same for every method; only the
-    actor term depends on ``method.term``.
+    actor term depends on ``method.term``. ``exclude_broken`` (``actors.exclude_broken``), a diagnostic
+    that tells the learner which answers are broken: ``baseline`` leaves them out of the group mean,
+    ``loss`` zeroes their advantage (no term, the mean's denominator unchanged), ``both`` does both.
     """
     flat = batch.reshape(-1, batch.shape[-1])  # [N, T]: each row one actor's (or one env row's) trajectory
     action, behaviour = flat.get("action"), flat.get(LOG_PROB_KEY)
@@ -307,9 +317,13 @@ def learner_losses(task: Task, method: DictConfig, batch: TensorDictBase, versio
                                            torch.tensor(gamma), torch.tensor(float(method.gae_lambda)))
         loss_critic = distance_loss(target, value, loss_function="l2").mean()
     else:
-        advantage = group_advantage(reward, flat.get("actor") * (1 + int(flat.get("group").max())) + flat.get("group"))
+        counted = ~flat.get("broken") if exclude_broken in ("baseline", "both") else None
+        advantage = group_advantage(reward, flat.get("actor") * (1 + int(flat.get("group").max())) + flat.get("group"),
+                                    counted)
         loss_critic = torch.zeros(())
     advantage = advantage.squeeze(-1)
+    if exclude_broken in ("loss", "both"):
+        advantage = advantage.masked_fill(flat.get("broken"), 0.0)
     if task.tokens:  # one advantage per answer, over its tokens
         advantage = advantage.unsqueeze(-1).expand_as(log_prob)
     term, diagnostics = method.term, {}
@@ -499,7 +513,8 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
             injection = state.draw_seed() if injects else None
             actors.push(pushed_weights(template, weights, bits, broken, sampling, injection), version, actor=i)
         batch = state.noise(actors.collect())
-        losses = learner_losses(task, method, batch, state.version, float(cfg.env.gamma), float(cfg.eta), clip)
+        losses = learner_losses(task, method, batch, state.version, float(cfg.env.gamma), float(cfg.eta), clip,
+                                a.exclude_broken)
         optimizer.adam.zero_grad(set_to_none=True)
         (losses.actor + losses.critic).backward()
         if method.max_grad_norm is not None:
