@@ -176,6 +176,8 @@ def test_the_summary_keeps_the_last_evaluation_and_the_version_lag(sweep):
     ("reverse-kappa1-noise0.1", Setting("reward noise", 0.1)),
     ("reverse-kappa1-landmines0.1-prob1", Setting("landmines", 0.1, 1.0)),
     ("reverse-kappa1-discovery0.01-prob1", Setting("discovery", 0.01, 1.0)),
+    ("reverse-kappa1-landmines0.1-prob1-exclude-baseline", Setting("landmines", 0.1, 1.0, "baseline")),
+    ("reverse-kappa1-landmines0.1-prob1-exclude-loss", Setting("landmines", 0.1, 1.0, "loss")),
 ])
 def test_each_friction_preset_sets_what_its_name_says(name, expected):
     cfg = compose_config(["+experiment=frictions", f"+friction={name}", "+arm=async_dg-eta1"])
@@ -250,7 +252,9 @@ def test_every_friction_setting_is_named_by_its_file_and_each_shaped_one_checks(
         cfg = compose_config(["+experiment=frictions", f"+friction={path.stem}", "+arm=async_pg"])
         assert cfg["setting"] == path.stem, path.name  # the run directory's name: two files must not share one
     shaped = [path.stem for path in files if path.stem.startswith("reverse-kappa1-")]
-    assert len(shaped) == 10  # none, all four (two recordings, three sizes), each friction alone, landmines with discoveries
+    # none, all four (two recordings, three sizes), each friction alone, landmines with discoveries, and the landmines
+    # alone with the learner told of them (out of the baseline, out of the loss)
+    assert len(shaped) == 12
     checked = check(["-m", "+experiment=frictions", "seed=0", "+arm=async_dg-eta1", f"+friction={','.join(shaped)}",
                      f"hydra.sweep.dir={tmp_path}"], CONFIG_DIR)
     assert checked.actions == {"new": len(shaped)}
@@ -268,6 +272,8 @@ def test_recording_injected_answers_sets_a_run_apart_but_is_not_a_friction():
     alone, recorded = Setting("landmines", 0.1), Setting("landmines", 0.1, 1.0)
     assert recorded.label == "landmines 0.1, injected prob 1" and alone.label == "landmines 0.1" and alone != recorded
     assert Setting("together", "lag, fixed 10, discovery 0.01", 1.0).label == "together: lag, fixed 10, discovery 0.01, injected prob 1"
+    excluded = Setting("landmines", 0.1, 1.0, "both")
+    assert excluded.label == "landmines 0.1, injected prob 1, broken out of the baseline and the loss" and excluded != recorded
     none, together = Setting("none", 0.0), Setting("together", "lag, fixed 10, discovery 0.01", 1.0)
     panels = _panels({none: {}, recorded: {}, alone: {}, Setting("landmines", 0.3): {}, together: {}})
     # one panel per recording on the landmines axis (the same strength twice would share a point), each from no friction

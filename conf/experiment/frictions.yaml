@@ -19,7 +19,9 @@
 #       +friction=cartpole-none,cartpole-lag10,cartpole-lag100,cheetah-none,cheetah-lag10,cheetah-lag100
 # (reverse-all-landmines-prob1 records the injected answers with probability 1, egg's convention, where the others record
 # the actor policy's own log-probability; reverse-kappa1-* train on egg's shaped reward, the others on exact reversals; token reversal has no critic, so no V-trace there; the supervised floor is the digits bandit's only;
-# cheetah-run needs the dmc extra). Rerunning a command skips finished runs and resumes interrupted ones.
+# cheetah-run needs the dmc extra; reverse-kappa1-landmines0.1-prob1-exclude-baseline and -exclude-loss are diagnostics of the
+# landmines alone, the learner told which answers are landmines: actors.exclude_broken).
+# Rerunning a command skips finished runs and resumes interrupted ones.
 defaults:
   - override /hydra/launcher: joblib
 resume: auto

@@ -41,33 +41,41 @@ REFERENCES = (("async_is", None), ("async_is_uncapped", None), ("async_ppo", Non
 DIAGNOSTICS = ("version_lag_mean", "version_lag_max", "staleness_mean", "staleness_max", "importance_ratio_max", "gate_mean")
 NONE = "none"
 TOGETHER = "together"
+# What the learner leaves the broken answers out of, by actors.exclude_broken: a setting's label.
+EXCLUDED = {"baseline": "baseline", "loss": "loss", "both": "baseline and the loss"}
 
 
 @dataclass(frozen=True, order=True)
 class Setting:
     """What a run's actors do: ``axis`` NONE, an AXES label, or TOGETHER (``strength`` then names them);
     ``recorded``, the probability a token the injected answers are recorded with (``actors.injected_prob``,
-    egg's convention), or None where the actor records its policy's own. Not a friction: it sets a run apart."""
+    egg's convention), or None where the actor records its policy's own; ``excluded``, what the learner leaves
+    the broken answers out of (``actors.exclude_broken``, a diagnostic), or None. Neither is a friction: each
+    sets a run apart."""
 
     axis: str
     strength: object
     recorded: float | None = None
+    excluded: str | None = None
 
     @property
     def label(self) -> str:
         if self.axis == NONE:
             return "no friction"
         base = f"together: {self.strength}" if self.axis == TOGETHER else f"{self.axis} {self.strength:g}"
-        return base + self.recorded_suffix
+        return base + self.suffix
 
     @property
-    def recorded_suffix(self) -> str:
-        return "" if self.recorded is None else f", injected prob {self.recorded:g}"
+    def suffix(self) -> str:
+        """What sets the run apart other than its frictions: how the injected answers are recorded, what the learner
+        leaves the broken ones out of."""
+        recorded = "" if self.recorded is None else f", injected prob {self.recorded:g}"
+        return recorded + ("" if self.excluded is None else f", broken out of the {EXCLUDED[self.excluded]}")
 
     def sort_key(self):
         order = [NONE, *(label for label, _, _ in AXES), TOGETHER]
         strength = self.strength if isinstance(self.strength, (int, float)) else str(self.strength)
-        return (order.index(self.axis), self.recorded is not None, strength)
+        return (order.index(self.axis), self.recorded is not None, self.excluded or "", strength)
 
 
 @dataclass(frozen=True, order=True)
@@ -115,11 +123,12 @@ def setting_of(run: Run) -> Setting:
             continue
         active.append((label, float(value)))
     recorded = None if actors.get("injected_prob") is None else float(actors["injected_prob"])
+    excluded = None if actors.get("exclude_broken", "none") == "none" else str(actors["exclude_broken"])
     if not active:
         return Setting(NONE, 0.0)
     if len(active) == 1:
-        return Setting(*active[0], recorded)
-    return Setting(TOGETHER, ", ".join(f"{label} {value:g}" for label, value in active), recorded)
+        return Setting(*active[0], recorded, excluded)
+    return Setting(TOGETHER, ", ".join(f"{label} {value:g}" for label, value in active), recorded, excluded)
 
 
 def method_of(run: Run) -> tuple:
@@ -335,14 +344,15 @@ def sizes_markdown(sizes: dict) -> list[str]:
 
 def _panels(settings: dict) -> list[tuple[str, str, list[Setting]]]:
     """(axis, title, settings): each friction axis with runs, with the no-friction setting as its strength 0,
-    a panel for each way the injected answers are recorded (two on one axis would share its strengths);
+    a panel for each way the injected answers are recorded and the broken ones excluded (two on one axis would
+    share its strengths);
     the settings of several frictions together on a panel of their own."""
     panels = []
     none = [s for s in settings if s.axis == NONE]
     for label, _, _ in AXES:
         on_axis = sorted((s for s in settings if s.axis == label), key=Setting.sort_key)
-        for suffix in dict.fromkeys(s.recorded_suffix for s in on_axis):
-            panels.append((label, label + suffix, none + [s for s in on_axis if s.recorded_suffix == suffix]))
+        for suffix in dict.fromkeys(s.suffix for s in on_axis):
+            panels.append((label, label + suffix, none + [s for s in on_axis if s.suffix == suffix]))
     together = [s for s in settings if s.axis == TOGETHER]
     if together:
         panels.append((TOGETHER, TOGETHER, none + together))
