@@ -275,8 +275,9 @@ def test_recording_injected_answers_sets_a_run_apart_but_is_not_a_friction():
     excluded = Setting("landmines", 0.1, 1.0, "both")
     assert excluded.label == "landmines 0.1, injected prob 1, broken out of the baseline and the loss" and excluded != recorded
     none, together = Setting("none", 0.0), Setting("together", "lag, fixed 10, discovery 0.01", 1.0)
-    panels = _panels({none: {}, recorded: {}, alone: {}, Setting("landmines", 0.3): {}, together: {}})
-    # one panel per recording on the landmines axis (the same strength twice would share a point), each from no friction
+    panels = _panels({none: {}, recorded: {}, alone: {}, Setting("landmines", 0.3): {}, together: {}, excluded: {}})
+    # one panel per recording on the landmines axis (the same strength twice would share a point), each from no
+    # friction; the diagnostic with the broken answers excluded on none
     assert panels == [
         ("landmines", "landmines", [none, alone, Setting("landmines", 0.3)]),
         ("landmines", "landmines, injected prob 1", [none, recorded]),

@@ -344,10 +344,11 @@ def sizes_markdown(sizes: dict) -> list[str]:
 
 def _panels(settings: dict) -> list[tuple[str, str, list[Setting]]]:
     """(axis, title, settings): each friction axis with runs, with the no-friction setting as its strength 0,
-    a panel for each way the injected answers are recorded and the broken ones excluded (two on one axis would
-    share its strengths);
-    the settings of several frictions together on a panel of their own."""
+    a panel for each way the injected answers are recorded (two on one axis would share its strengths); the
+    settings of several frictions together on a panel of their own. A diagnostic with the broken answers excluded
+    is no friction's strength: it is left to the tables."""
     panels = []
+    settings = [s for s in settings if s.excluded is None]
     none = [s for s in settings if s.axis == NONE]
     for label, _, _ in AXES:
         on_axis = sorted((s for s in settings if s.axis == label), key=Setting.sort_key)
