@@ -121,15 +121,36 @@ def evaluation_prompts(length: int, vocab: int, n: int = 1024, generator: torch.
 
 
 @torch.no_grad()
+def greedy_answers(model, length: int, vocab: int, n: int = 1024,
+                   generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``model``'s greedy answers to :func:`evaluation_prompts`, with the prompts' reversals: ``(answer, reversal)``."""
+    prompt = evaluation_prompts(length, vocab, n, generator)
+    answer, _ = model.sample(prompt, greedy=True)
+    return answer, prompt.flip(-1)
+
+
 def greedy_error(model, length: int, vocab: int, n: int = 1024, generator: torch.Generator | None = None) -> float:
     """The exact-match error of ``model``'s greedy answers (``model.sample(prompt, greedy=True)``) on
     :func:`evaluation_prompts`: at H = 10, M = 2 all 1,024 prompts, so the error is exact."""
-    prompt = evaluation_prompts(length, vocab, n, generator)
-    answer, _ = model.sample(prompt, greedy=True)
-    return (answer != prompt.flip(-1)).any(-1).to(torch.float32).mean().item()
+    answer, reversal = greedy_answers(model, length, vocab, n, generator)
+    return (answer != reversal).any(-1).to(torch.float32).mean().item()
+
+
+def answer_statistics(model, length: int, vocab: int, n: int = 1024) -> dict:
+    """What ``model``'s greedy answers get wrong: their exact-match error, the mean number of tokens right before the
+    first error, and the share of each token in the answers (``token_share``) and in the reversals (``reversal_share``):
+    a policy pushed away from a token everywhere writes it less often than the reversals hold it."""
+    answer, reversal = greedy_answers(model, length, vocab, n)
+    right = (answer == reversal).to(torch.int64)
+    return {
+        "greedy_error": 1.0 - right.prod(-1).to(torch.float32).mean().item(),
+        "right_prefix": right.cumprod(-1).sum(-1).to(torch.float32).mean().item(),
+        "token_share": torch.bincount(answer.reshape(-1), minlength=vocab).div(answer.numel()).tolist(),
+        "reversal_share": torch.bincount(reversal.reshape(-1), minlength=vocab).div(reversal.numel()).tolist(),
+    }
 
 
 __all__ = [
-    "EVAL_SEED", "ReversalTransformer", "TokenReversal", "evaluation_prompts", "greedy_error", "reversal_actor",
-    "reversal_reward",
+    "EVAL_SEED", "ReversalTransformer", "TokenReversal", "answer_statistics", "evaluation_prompts", "greedy_answers",
+    "greedy_error", "reversal_actor", "reversal_reward",
 ]

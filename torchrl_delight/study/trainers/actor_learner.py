@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import functools
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
@@ -41,15 +42,16 @@ from torchrl.objectives.utils import distance_loss
 from torchrl_delight.gate import gate_diagnostics, masked_mean
 from torchrl_delight.study.actors.backends import make_actors
 from torchrl_delight.study.actors.frictions import Breakage, BuggyActor, InjectedAnswers, RewardNoise, WeightHistory, quantise
-from torchrl_delight.study.config import surprisal_clip
+from torchrl_delight.study.config import ConfigError, surprisal_clip
 from torchrl_delight.study.envs import describe
 from torchrl_delight.study.envs.digits import DigitsBandit
 from torchrl_delight.study.envs.reversal import TokenReversal
 from torchrl_delight.study.envs.tasks import check_task_params, is_own_task, task_params
-from torchrl_delight.study.runlog import INJECTED_COLUMNS, INJECTED_FLAGS
+from torchrl_delight.study.runlog import CHECKPOINT_FILE, INJECTED_COLUMNS, INJECTED_FLAGS
 from torchrl_delight.study.trainers.actor_terms import (
     delight_term, importance_ratio, importance_term, kondo_term, ppo_term, supervised_term, vtrace_advantage,
 )
+from torchrl_delight.study.trainers.checkpoints import load_checkpoint
 from torchrl_delight.study.trainers.harness import Harness
 from torchrl_delight.study.trainers.losses import gae_advantages
 
@@ -194,6 +196,27 @@ def make_task(cfg: DictConfig, info: dict) -> Task:
                     evaluate=lambda: greedy_error(logits_net), episodic=False)
     return Task(functools.partial(make_control_env, env.id), policy, critic, "observation",
                 functools.partial(distribution_log_prob, policy), landmine, int(env.rollout_steps))
+
+
+def task_parameters(task: Task) -> list[nn.Parameter]:
+    """The learner's parameters, the policy's then the critic's where the task has one: a checkpoint's order."""
+    return [p for network in (task.policy, task.critic) if network is not None for p in network.parameters()]
+
+
+def trained_task(run_dir: Path) -> tuple[DictConfig, Task]:
+    """An actor-learner run's config and task, the learner's weights those of the run's checkpoint (its last, at the
+    end of a finished run); a run without one is refused in one line."""
+    state = load_checkpoint(run_dir)
+    if state is None:
+        raise ConfigError(f"{run_dir} has no {CHECKPOINT_FILE}: train the run (checkpoint_every above 0) or name another")
+    cfg = OmegaConf.create(json.loads(state["config"]))
+    if cfg.method.get("family") != "actor_learner":
+        raise ConfigError(f"{run_dir} is a method={cfg.method.name} run: name an actor-learner run (method=async_*)")
+    task = make_task(cfg, describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {})))
+    with torch.no_grad():
+        for param, value in zip(task_parameters(task), state["member"]["params"], strict=True):
+            param.copy_(value)
+    return cfg, task
 
 
 def answer_log_prob(model, prompt: torch.Tensor, answer: torch.Tensor) -> torch.Tensor:
@@ -482,8 +505,7 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
     info = describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {}))
     task = make_task(cfg, info)
     clip = surprisal_clip(method, info) if method.term == "delight" else None
-    networks = [task.policy] + ([task.critic] if task.critic is not None else [])
-    params = [p for network in networks for p in network.parameters()]
+    params = task_parameters(task)
     groups = [(task.policy.parameters(), cfg.env.lr_policy)]
     if task.critic is not None:
         groups.append((task.critic.parameters(), cfg.env.lr_value))
@@ -554,4 +576,5 @@ class _Closing:
         self.actors.shutdown()
 
 
-__all__ = ["COLUMNS", "Task", "group_advantage", "injected_diagnostics", "learner_losses", "make_task", "train_actor_learner"]
+__all__ = ["COLUMNS", "Task", "group_advantage", "injected_diagnostics", "learner_losses", "make_task", "task_parameters",
+           "train_actor_learner", "trained_task"]
