@@ -4,6 +4,7 @@ summary's final greedy error, and the frictions preset's sweep (checked on the c
 import math
 
 import pytest
+from omegaconf import OmegaConf
 from training import CONFIG_DIR, compose_config
 
 from torchrl_delight.study.cli import check, check_command_line
@@ -219,6 +220,12 @@ def test_runs_on_another_reversal_reward_are_not_duplicates():
     shaped, exact = run("reverse-kappa1-all-landmines-prob1"), run("reverse-all-landmines-prob1")
     assert _actor_learner_identity(shaped) != _actor_learner_identity(exact)
     assert _actor_learner_identity(exact) == _actor_learner_identity(run("reverse-all-landmines-prob1"))
+    older = run("reverse-all-landmines-prob1")  # a summary written before actors.exclude_broken existed
+    older.config = OmegaConf.to_container(older.config, resolve=True)
+    del older.config["actors"]["exclude_broken"]
+    assert _actor_learner_identity(older) == _actor_learner_identity(exact)
+    told = run("reverse-kappa1-landmines0.1-prob1-exclude-loss")
+    assert _actor_learner_identity(told) != _actor_learner_identity(run("reverse-kappa1-landmines0.1-prob1"))
 
 
 def test_the_harder_reversal_settings_change_h_and_m_and_set_all_four_frictions():
