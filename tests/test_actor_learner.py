@@ -358,6 +358,16 @@ def test_a_landmine_run_logs_the_gate_on_the_landmines(tmp_path):
     assert "gate_mean_broken" not in ungated and "advantage_mean_broken" in ungated
 
 
+def test_a_learner_told_of_the_landmines_takes_no_term_from_them(tmp_path):
+    """actors.exclude_broken=loss reaches the learner: the landmines' advantage, logged per update, is 0, where a
+    learner not told of them gives them their reward less the group's mean."""
+    common = ["env=reverse", "env.length=4", "env.kappa=1", "method=async_pg", "updates=3", "actors.landmines=0.3"]
+    train_in_process(tmp_path / "told", *common, "actors.exclude_broken=loss")
+    train_in_process(tmp_path / "not", *common)
+    told, untold = ([float(r["advantage_mean_broken"]) for r in metrics(tmp_path / name)] for name in ("told", "not"))
+    assert told == [0.0] * 3 and any(a != 0 for a in untold)
+
+
 def test_injected_answers_recorded_at_probability_one_are_stale_to_the_learner(tmp_path):
     """egg's convention: a landmine recorded with probability 1 is far from what the learner's policy gives it
     (log 1 against about log 1/10 on digits), where the policy's own log-probability leaves no staleness at lag 0."""

@@ -3,11 +3,13 @@
 import pytest
 import torch
 
-from tests.training import summary, train_in_process
+from training import summary, train_in_process
+
 from torchrl_delight.study.config import ConfigError
+from torchrl_delight.study.envs import describe, task_params
 from torchrl_delight.study.envs.reversal import answer_statistics
 from torchrl_delight.study.reversal_answers import answers_row, main
-from torchrl_delight.study.trainers.actor_learner import trained_task
+from torchrl_delight.study.trainers.actor_learner import make_task, task_parameters, trained_task
 
 
 class Constant:
@@ -29,10 +31,12 @@ def test_answer_statistics_count_the_answers_tokens_and_right_prefix():
 
 def test_a_trained_runs_answers_have_its_final_error(tmp_path, capsys):
     run_dir = tmp_path / "run"
-    train_in_process(run_dir, "env=reverse", "env.length=4", "method=async_dg", "updates=20", "actors.landmines=0.2",
-                     "env.kappa=1", "checkpoint_every=10")
+    train_in_process(run_dir, "env=reverse", "env.length=4", "method=async_dg", "updates=10", "actors.landmines=0.2",
+                     "env.kappa=1", "checkpoint_every=5")
     cfg, task = trained_task(run_dir)
     assert cfg.actors.landmines == 0.2
+    fresh = make_task(cfg, describe("reverse", **task_params(cfg.env)))  # the run's initial weights
+    assert any(not torch.equal(a, b) for a, b in zip(task_parameters(task), task_parameters(fresh), strict=True))
     main([str(run_dir)])
     row = capsys.readouterr().out.strip().splitlines()[-1].split(" | ")
     assert float(row[1]) == pytest.approx(100 * summary(run_dir)["final"]["greedy_error"], abs=0.05)
