@@ -290,3 +290,17 @@ def test_recording_injected_answers_sets_a_run_apart_but_is_not_a_friction():
         ("landmines", "landmines, injected prob 1", [none, recorded]),
         ("together", "together", [none, together]),
     ]
+
+
+def test_the_legend_names_a_method_drawn_on_a_later_panel_only():
+    from torchrl_delight.study.report.figures import pyplot
+    from torchrl_delight.study.report.frictions import _legend_of_every_method
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2)
+    axes[0].plot([0, 1], [0, 1], label="DG η=1")
+    axes[1].plot([0, 1], [1, 0], label="DG η=0.01")  # e.g. a cell of one friction only
+    axes[1].plot([0, 1], [0, 1], label="DG η=1")
+    _legend_of_every_method(axes)
+    assert [text.get_text() for text in axes[0].get_legend().get_texts()] == ["DG η=1", "DG η=0.01"]
+    plt.close(fig)

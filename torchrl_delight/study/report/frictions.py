@@ -371,6 +371,15 @@ def _draw_method(ax, method: tuple, points: list[tuple[float, Cell]], scale: flo
     ax.fill_between(xs, [scale * c.low for _, c in points], [scale * c.high for _, c in points], color=color, alpha=0.12)
 
 
+def _legend_of_every_method(axes) -> None:
+    """One legend, on the first panel, naming each method drawn on any panel (a method may miss the first)."""
+    labelled = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            labelled.setdefault(label, handle)
+    axes[0].legend(list(labelled.values()), list(labelled), fontsize=6)
+
+
 def plot_frictions(grid: dict, out: Path) -> list[Path]:
     """``frictions_<task>.png``: the metric against each friction's strength, a line per method with its
     95% interval (the paper's figure); frictions together on a panel of their own, by setting."""
@@ -397,7 +406,7 @@ def plot_frictions(grid: dict, out: Path) -> list[Path]:
             ax.set_xlabel("learner updates of lag" if axis.startswith("lag") else "strength" if axis not in (TOGETHER, NONE) else "", fontsize=8)
             ax.set_ylabel("greedy error (%)" if error else "final mean50 return", fontsize=8)
             ax.tick_params(labelsize=7)
-        axes[0][0].legend(fontsize=6)
+        _legend_of_every_method(axes[0])
         paths.append(save(fig, out / f"frictions_{str(task).replace(' ', '_').replace('=', '')}.png"))
     paths.append(plot_sizes(sizes_grid(grid), out))
     return [path for path in paths if path is not None]
@@ -421,5 +430,5 @@ def plot_sizes(sizes: dict, out: Path) -> Path | None:
         ax.set_title("token reversal by (H, M)\n" + "\n".join(textwrap.wrap(_sizes_title(key), 60)), fontsize=7)
         ax.set_ylabel("greedy error (%)", fontsize=8)
         ax.tick_params(labelsize=7)
-    axes[0][0].legend(fontsize=6)
+    _legend_of_every_method(axes[0])
     return save(fig, out / "frictions_reverse_sizes.png")
