@@ -282,15 +282,14 @@ def learner_setup(env: str):
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    from torchrl_delight.study.envs import describe
-    from torchrl_delight.study.envs.tasks import is_own_task, task_params
+    from torchrl_delight.study.envs import describe_env
     from torchrl_delight.study.trainers import actor_learner
 
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"env={env}", "method=async_dg", "seed=0"])
     torch.manual_seed(0)
-    info = describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {}))
+    info = describe_env(cfg.env)
     task = actor_learner.make_task(cfg, info)
     groups = [(task.policy.parameters(), cfg.env.lr_policy)]
     if task.critic is not None:

@@ -11,8 +11,7 @@ from tensordict import TensorDict
 from tests.training import compose_config, metrics, summary, train_in_process, without_wall_time
 from torchrl_delight.study.actors.backends import make_actors
 from torchrl_delight.study.config import ConfigError, validate
-from torchrl_delight.study.envs import describe
-from torchrl_delight.study.envs.tasks import is_own_task, task_params
+from torchrl_delight.study.envs import describe_env
 from torchrl_delight.study.trainers import actor_learner
 from torchrl_delight.study.trainers.actor_learner import group_advantage, injected_diagnostics, learner_losses, make_task
 from torchrl_delight.study.trainers.actor_terms import delight_term, importance_term, ppo_term, vtrace_advantage
@@ -26,7 +25,7 @@ def task_and_batch(env="cartpole", actors=2, stale=True, seed=0, overrides=()):
     the learner's policy then moved away from the actors' (a few random steps), as after a lag."""
     cfg = compose_config([f"env={env}", "method=async_dg", f"seed={seed}", *overrides])
     torch.manual_seed(seed)
-    info = describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {}))
+    info = describe_env(cfg.env)
     task = make_task(cfg, info)
     acting = actor_learner.acting_policy(task)
     with make_actors("inline", task.make_env, acting, actors=actors, frames_per_batch=min(task.frames_per_batch, 32),

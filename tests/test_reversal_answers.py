@@ -6,7 +6,7 @@ import torch
 from training import summary, train_in_process
 
 from torchrl_delight.study.config import ConfigError
-from torchrl_delight.study.envs import describe, task_params
+from torchrl_delight.study.envs import describe_env
 from torchrl_delight.study.envs.reversal import answer_statistics
 from torchrl_delight.study.reversal_answers import answers_row, main
 from torchrl_delight.study.trainers.actor_learner import make_task, task_parameters, trained_task
@@ -35,7 +35,7 @@ def test_a_trained_runs_answers_have_its_final_error(tmp_path, capsys):
                      "env.kappa=1", "checkpoint_every=5")
     cfg, task = trained_task(run_dir)
     assert cfg.actors.landmines == 0.2
-    fresh = make_task(cfg, describe("reverse", **task_params(cfg.env)))  # the run's initial weights
+    fresh = make_task(cfg, describe_env(cfg.env))  # the run's initial weights
     assert any(not torch.equal(a, b) for a, b in zip(task_parameters(task), task_parameters(fresh), strict=True))
     main([str(run_dir)])
     row = capsys.readouterr().out.strip().splitlines()[-1].split(" | ")

@@ -147,6 +147,11 @@ def describe(env_id: str, **params) -> dict:
         env.close()
 
 
+def describe_env(env) -> dict:
+    """:func:`describe` of the task a composed config ``env`` names, with an own task's parameters as it sets them."""
+    return describe(env["id"], **(task_params(env) if is_own_task(env["id"]) else {}))
+
+
 def needs_mujoco(env_id: str) -> bool:
     """Whether Gymnasium makes ``env_id`` with MuJoCo (the ``mujoco`` extra), read from its registry only."""
     spec = gym.envs.registry.get(env_id)

@@ -43,10 +43,10 @@ from torchrl_delight.gate import gate_diagnostics, masked_mean
 from torchrl_delight.study.actors.backends import make_actors
 from torchrl_delight.study.actors.frictions import Breakage, BuggyActor, InjectedAnswers, RewardNoise, WeightHistory, quantise
 from torchrl_delight.study.config import ConfigError, surprisal_clip
-from torchrl_delight.study.envs import describe
+from torchrl_delight.study.envs import describe_env
 from torchrl_delight.study.envs.digits import DigitsBandit
 from torchrl_delight.study.envs.reversal import TokenReversal
-from torchrl_delight.study.envs.tasks import check_task_params, is_own_task, task_params
+from torchrl_delight.study.envs.tasks import check_task_params, task_params
 from torchrl_delight.study.runlog import CHECKPOINT_FILE, INJECTED_COLUMNS, INJECTED_FLAGS
 from torchrl_delight.study.trainers.actor_terms import (
     delight_term, importance_ratio, importance_term, kondo_term, ppo_term, supervised_term, vtrace_advantage,
@@ -212,7 +212,7 @@ def trained_task(run_dir: Path) -> tuple[DictConfig, Task]:
     cfg = OmegaConf.create(json.loads(state["config"]))
     if cfg.method.get("family") != "actor_learner":
         raise ConfigError(f"{run_dir} is a method={cfg.method.name} run: name an actor-learner run (method=async_*)")
-    task = make_task(cfg, describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {})))
+    task = make_task(cfg, describe_env(cfg.env))
     with torch.no_grad():
         for param, value in zip(task_parameters(task), state["member"]["params"], strict=True):
             param.copy_(value)
@@ -502,7 +502,7 @@ def train_actor_learner(cfgs: list[DictConfig], run_dirs: list[Path], tensorboar
     harness = Harness(cfgs, run_dirs, tensorboards)  # threads and seeds first
     (cfg,) = cfgs
     method, a = cfg.method, cfg.actors
-    info = describe(cfg.env.id, **(task_params(cfg.env) if is_own_task(cfg.env.id) else {}))
+    info = describe_env(cfg.env)
     task = make_task(cfg, info)
     clip = surprisal_clip(method, info) if method.term == "delight" else None
     params = task_parameters(task)
