@@ -272,14 +272,10 @@ def group_advantage(reward: torch.Tensor, group: torch.Tensor, counted: torch.Te
     alone (0 for a group with none)."""
     flat_reward, ids = reward.reshape(-1), group.reshape(-1)
     _, inverse = torch.unique(ids, return_inverse=True)
+    kept = torch.ones_like(flat_reward) if counted is None else counted.reshape(-1).to(reward.dtype)
     size = int(inverse.max()) + 1
-    if counted is None:
-        sums = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, flat_reward)
-        counts = torch.bincount(inverse).to(reward.dtype)
-    else:
-        kept = counted.reshape(-1).to(reward.dtype)
-        sums = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, flat_reward * kept)
-        counts = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, kept).clamp_min(1)
+    sums = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, flat_reward * kept)
+    counts = torch.zeros(size, dtype=reward.dtype).index_add_(0, inverse, kept).clamp_min(1)
     return (flat_reward - (sums / counts)[inverse]).reshape(reward.shape)
 
 
