@@ -132,7 +132,11 @@ def greedy_answers(model, length: int, vocab: int, n: int = 1024,
 def greedy_error(model, length: int, vocab: int, n: int = 1024, generator: torch.Generator | None = None) -> float:
     """The exact-match error of ``model``'s greedy answers (``model.sample(prompt, greedy=True)``) on
     :func:`evaluation_prompts`: at H = 10, M = 2 all 1,024 prompts, so the error is exact."""
-    answer, reversal = greedy_answers(model, length, vocab, n, generator)
+    return exact_match_error(*greedy_answers(model, length, vocab, n, generator))
+
+
+def exact_match_error(answer: torch.Tensor, reversal: torch.Tensor) -> float:
+    """The share of answers (rows) that differ from their reversal in any token."""
     return (answer != reversal).any(-1).to(torch.float32).mean().item()
 
 
@@ -143,7 +147,7 @@ def answer_statistics(model, length: int, vocab: int, n: int = 1024) -> dict:
     answer, reversal = greedy_answers(model, length, vocab, n)
     right = (answer == reversal).to(torch.int64)
     return {
-        "greedy_error": 1.0 - right.prod(-1).to(torch.float32).mean().item(),
+        "greedy_error": exact_match_error(answer, reversal),
         "right_prefix": right.cumprod(-1).sum(-1).to(torch.float32).mean().item(),
         "token_share": torch.bincount(answer.reshape(-1), minlength=vocab).div(answer.numel()).tolist(),
         "reversal_share": torch.bincount(reversal.reshape(-1), minlength=vocab).div(reversal.numel()).tolist(),
