@@ -155,6 +155,7 @@ def answer_statistics(model, length: int, vocab: int, n: int = 1024) -> dict:
 
 
 __all__ = [
-    "EVAL_SEED", "ReversalTransformer", "TokenReversal", "answer_statistics", "evaluation_prompts", "greedy_answers",
+    "EVAL_SEED", "ReversalTransformer", "TokenReversal", "answer_statistics", "evaluation_prompts", "exact_match_error",
+    "greedy_answers",
     "greedy_error", "reversal_actor", "reversal_reward",
 ]
