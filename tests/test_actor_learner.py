@@ -544,3 +544,26 @@ def test_a_kondo_run_logs_its_backward_fraction(tmp_path):
     rows = metrics(tmp_path / "a")
     assert [float(row["backward_fraction"]) for row in rows] == pytest.approx([0.3] * 6)  # 30 of each batch's 100
     assert summary(tmp_path / "a")["late"]["backward_fraction"] == pytest.approx(0.3)
+
+
+def test_a_continuous_actor_records_the_log_prob_the_learner_recomputes_of_a_saturated_action():
+    """TanhNormal's own record is its pre-tanh draw's log-probability, which an action at its safe tanh's clamp
+    (within about 1e-6 of the bound) no longer carries; the loop's actor records what the learner computes from
+    the stored action."""
+    from tensordict.nn import TensorDictModule
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.modules import ProbabilisticActor, TanhNormal
+
+    params = TensorDictModule(lambda obs: (torch.full((obs.shape[0], 6), 5.0), torch.full((obs.shape[0], 6), 2.0)),
+                              ["observation"], ["loc", "scale"])
+    bare = ProbabilisticActor(params, in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
+                              distribution_kwargs={"low": -torch.ones(6), "high": torch.ones(6)}, return_log_prob=True)
+    states = TensorDict({"observation": torch.zeros(512, 3)}, [512])
+    gaps = {}
+    for name, actor in (("bare", bare), ("rescored", actor_learner.RescoredActor(bare))):
+        torch.manual_seed(0)
+        with set_exploration_type(ExplorationType.RANDOM):  # as a collector samples
+            out = actor(states.clone())
+        assert (1 - out["action"].abs() < 1e-5).any()  # some components at the clamp
+        gaps[name] = (bare.get_dist(out).log_prob(out["action"]) - out["action_log_prob"]).abs().max().item()
+    assert gaps["bare"] > 0.1 and gaps["rescored"] < 1e-5

@@ -144,6 +144,32 @@ def distribution_log_prob(policy, tensordict: TensorDictBase, action: torch.Tens
     return policy.get_dist(tensordict).log_prob(action)
 
 
+class RescoredActor(TensorDictModuleBase):
+    """A TorchRL probabilistic actor that records ``action_log_prob`` as its distribution's ``log_prob`` of the
+    action as stored: the learner's own computation, so an importance ratio at lag 0 is 1.
+
+    Why: ``TanhNormal`` records the log-probability of its pre-tanh draw, which an action at its safe tanh's clamp
+    (within about 1e-6 of the bound, where every draw beyond maps to one float32 action) no longer carries;
+    recomputed from such an action it differs (by up to 0.7 nats a step on cheetah-run), and the ratio of a
+    fresh action would not be 1.
+    """
+
+    def __init__(self, actor: ProbabilisticActor, action_key: str = "action", log_prob_key: str = LOG_PROB_KEY):
+        super().__init__()
+        self.actor, self.action_key, self.log_prob_key = actor, action_key, log_prob_key
+        self.in_keys, self.out_keys = list(actor.in_keys), list(actor.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict = self.actor(tensordict)
+        with torch.no_grad():
+            log_prob = self.get_dist(tensordict).log_prob(tensordict.get(self.action_key))
+        tensordict.set(self.log_prob_key, log_prob)
+        return tensordict
+
+    def get_dist(self, tensordict: TensorDictBase):
+        return self.actor.get_dist(tensordict)
+
+
 @dataclass
 class Task:
     """What the loop needs of a task.
@@ -183,9 +209,9 @@ def make_task(cfg: DictConfig, info: dict) -> Task:
         mean = TensorDictModule(mlp(observation_size, size, env.hidden), ["observation"], ["loc"])
         scale = TensorDictModule(AddStateIndependentNormalScale(size), ["loc"], ["loc", "scale"])
         low, high = torch.tensor(info["action_low"]), torch.tensor(info["action_high"])
-        policy = ProbabilisticActor(TensorDictSequential(mean, scale), in_keys=["loc", "scale"], out_keys=["action"],
-                                    distribution_class=TanhNormal,
-                                    distribution_kwargs={"low": low, "high": high, "tanh_loc": True}, return_log_prob=True)
+        policy = RescoredActor(ProbabilisticActor(
+            TensorDictSequential(mean, scale), in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
+            distribution_kwargs={"low": low, "high": high, "tanh_loc": True}, return_log_prob=True))
         landmine = torch.zeros(size)
     if env.id == "digits":
         from torchrl_delight.study.envs.digits import greedy_error
