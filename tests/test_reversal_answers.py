@@ -49,3 +49,11 @@ def test_a_run_without_a_checkpoint_or_off_reversal_is_refused_in_one_line(tmp_p
     train_in_process(tmp_path / "digits", "env=digits", "method=async_pg", "updates=3", "checkpoint_every=1")
     with pytest.raises(ConfigError, match=r"trained on env.id='digits': name a token-reversal run"):
         answers_row(tmp_path / "digits")
+
+
+def test_a_bad_run_among_several_is_refused_before_any_is_evaluated(tmp_path, capsys):
+    train_in_process(tmp_path / "reverse", "env=reverse", "env.length=3", "method=async_pg", "updates=2", "checkpoint_every=1")
+    capsys.readouterr()
+    with pytest.raises(SystemExit, match="has no checkpoint.pt"):
+        main([str(tmp_path / "reverse"), str(tmp_path)])
+    assert capsys.readouterr().out == ""  # no header, no row of the good run

@@ -229,15 +229,26 @@ def task_parameters(task: Task) -> list[nn.Parameter]:
     return [p for network in (task.policy, task.critic) if network is not None for p in network.parameters()]
 
 
-def trained_task(run_dir: Path) -> tuple[DictConfig, Task]:
-    """An actor-learner run's config and task, the learner's weights those of the run's checkpoint (its last, at the
-    end of a finished run); a run without one is refused in one line."""
+def _trained_state(run_dir: Path) -> tuple[DictConfig, dict]:
     state = load_checkpoint(run_dir)
     if state is None:
         raise ConfigError(f"{run_dir} has no {CHECKPOINT_FILE}: train the run (checkpoint_every above 0) or name another")
     cfg = OmegaConf.create(json.loads(state["config"]))
     if cfg.method.get("family") != "actor_learner":
         raise ConfigError(f"{run_dir} is a method={cfg.method.name} run: name an actor-learner run (method=async_*)")
+    return cfg, state
+
+
+def trained_config(run_dir: Path) -> DictConfig:
+    """An actor-learner run's config, as its checkpoint holds it; a run without one, or of another loop, is refused
+    in one line (before anything is built)."""
+    return _trained_state(run_dir)[0]
+
+
+def trained_task(run_dir: Path) -> tuple[DictConfig, Task]:
+    """An actor-learner run's config and task, the learner's weights those of the run's checkpoint (its last, at the
+    end of a finished run); refused as :func:`trained_config` refuses."""
+    cfg, state = _trained_state(run_dir)
     task = make_task(cfg, describe_env(cfg.env))
     with torch.no_grad():
         for param, value in zip(task_parameters(task), state["member"]["params"], strict=True):
@@ -599,4 +610,4 @@ class _Closing:
 
 
 __all__ = ["COLUMNS", "Task", "group_advantage", "injected_diagnostics", "learner_losses", "make_task", "task_parameters",
-           "train_actor_learner", "trained_task"]
+           "train_actor_learner", "trained_config", "trained_task"]
