@@ -161,8 +161,8 @@ class RescoredActor(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.actor(tensordict)
-        with torch.no_grad():
-            log_prob = self.get_dist(tensordict).log_prob(tensordict.get(self.action_key))
+        with torch.no_grad():  # from the parameters the actor wrote (loc, scale): no second pass of its network
+            log_prob = self.actor.build_dist_from_params(tensordict).log_prob(tensordict.get(self.action_key))
         tensordict.set(self.log_prob_key, log_prob)
         return tensordict
 
