@@ -18,11 +18,12 @@ from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 from torchrl.modules import ProbabilisticActor
 
-from torchrl_delight.study.envs import OWN_TASKS, check_task_params, describe, make_own_env, task_params
+from torchrl_delight.study.envs import OWN_TASKS, check_task_params, describe, task_params
 from torchrl_delight.study.envs.digits import DigitsBandit, greedy_error as digits_error, load_digits_split
 from torchrl_delight.study.envs.reversal import (
     TokenReversal, evaluation_prompts, greedy_error as reversal_error, reversal_reward,
 )
+from torchrl_delight.study.trainers.actor_learner import make_own_task_env
 from torchrl_delight.study.transformer import ReversalTransformer, reversal_actor, reversal_model
 from training import CONFIG_DIR, ROOT, refusal
 
@@ -294,8 +295,11 @@ def test_the_actor_is_greedy_outside_a_collector_unless_told_to_explore():
 
 def test_a_picklable_factory_makes_each_task():
     for env_id, params in [("reverse", {"length": 4, "prompts": 2}), ("digits", {"batch": 5})]:
-        factory = pickle.loads(pickle.dumps(functools.partial(make_own_env, env_id, seed=3, **params)))
-        a, b = factory().reset(), factory().reset()
+        factory = pickle.loads(pickle.dumps(functools.partial(make_own_task_env, env_id, **params)))
+        envs = [factory(), factory()]
+        for env in envs:
+            env.set_seed(3)
+        a, b = (env.reset() for env in envs)
         assert a.batch_size == (describe(env_id, **params)["batch_size"],)
         assert all(torch.equal(a[key], b[key]) for key in a.keys())
 

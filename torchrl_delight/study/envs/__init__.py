@@ -9,13 +9,13 @@ bandit in :mod:`~torchrl_delight.study.envs.digits` and token reversal in
 """
 
 from torchrl_delight.study.envs.tasks import (
-    OWN_TASKS, check_task_params, describe, describe_env, env_episode_state, env_rng_state, is_own_task, make_gym_env, make_own_env,
+    OWN_TASKS, check_task_params, describe, describe_env, env_episode_state, env_rng_state, is_own_task, make_gym_env,
     needs_dmc, needs_mujoco, set_env_episode_state, set_env_rng_state, task_params,
 )
 from torchrl_delight.study.envs.shaping import GOAL_BONUS, REWARD_SHAPINGS, shaped_reward, terrain_height
 
 __all__ = [
     "GOAL_BONUS", "OWN_TASKS", "REWARD_SHAPINGS", "check_task_params", "describe", "describe_env", "env_episode_state", "env_rng_state",
-    "is_own_task", "make_gym_env", "make_own_env", "needs_dmc", "needs_mujoco", "set_env_episode_state",
+    "is_own_task", "make_gym_env", "needs_dmc", "needs_mujoco", "set_env_episode_state",
     "set_env_rng_state", "shaped_reward", "task_params", "terrain_height",
 ]

@@ -7,7 +7,8 @@ here by name only: dm_control is imported when one is made, and :func:`describe`
 answers for them from a table. So are the study's own TorchRL tasks (:data:`OWN_TASKS`:
 the digits bandit, :mod:`~torchrl_delight.study.envs.digits`, and token reversal,
 :mod:`~torchrl_delight.study.envs.reversal`), whose parameters are checked here too
-(:func:`check_task_params`), for the command line and the environments alike.
+(:func:`check_task_params`), for the command line and the environments alike; this module
+imports neither (the actor-learner loop makes them).
 """
 
 from __future__ import annotations
@@ -69,21 +70,6 @@ def task_params(env) -> dict:
     """The parameters of an own task that its config ``env`` (conf/env/digits.yaml, reverse.yaml, as
     composed) sets, as :func:`describe` and the task's environment take them."""
     return {key: env[key] for key in OWN_TASKS[env["id"]] if key in env}
-
-
-def make_own_env(env_id: str, seed: int | None = None, **params):
-    """An own task's TorchRL environment (this imports torch and TorchRL), seeded with ``seed`` where given:
-    :class:`~torchrl_delight.study.envs.digits.DigitsBandit` or
-    :class:`~torchrl_delight.study.envs.reversal.TokenReversal`. ``functools.partial(make_own_env,
-    env_id, seed=..., **task_params(env))`` is a picklable factory for collectors in other processes."""
-    values = check_task_params(env_id, **params)
-    if env_id == "digits":
-        from torchrl_delight.study.envs.digits import DigitsBandit
-
-        return DigitsBandit(**values, seed=seed)
-    from torchrl_delight.study.envs.reversal import TokenReversal
-
-    return TokenReversal(**values, seed=seed)
 
 
 def _describe_own(env_id: str, params: dict) -> dict:
