@@ -15,14 +15,10 @@ from pathlib import Path
 from torchrl_delight.study.config import ConfigError
 
 
-def reversal_config(run_dir: Path):
-    """A token-reversal actor-learner run's config; any other run is refused in one line, before any work."""
-    from torchrl_delight.study.trainers.actor_learner import trained_config
-
-    cfg = trained_config(run_dir)
+def check_reversal(run_dir: Path, cfg) -> None:
+    """Refuses, in one line, a run that did not train on token reversal."""
     if cfg.env.id != "reverse":
         raise ConfigError(f"{run_dir} trained on env.id={cfg.env.id!r}: name a token-reversal run (env=reverse)")
-    return cfg
 
 
 def answers_row(run_dir: Path) -> str:
@@ -32,8 +28,7 @@ def answers_row(run_dir: Path) -> str:
     from torchrl_delight.study.trainers.actor_learner import trained_task
 
     torch.set_num_threads(1)
-    reversal_config(run_dir)
-    cfg, task = trained_task(run_dir)
+    cfg, task = trained_task(run_dir, check=lambda cfg: check_reversal(run_dir, cfg))
     stats = answer_statistics(task.policy.model, int(cfg.env.length), int(cfg.env.vocab))
     shares = lambda values: ", ".join(f"{v:.3f}" for v in values)  # noqa: E731
     return (f"| {run_dir} | {100 * stats['greedy_error']:.1f} | {stats['right_prefix']:.2f} | {shares(stats['token_share'])} | "
@@ -47,9 +42,11 @@ def main(argv: list[str] | None = None) -> None:
     missing = [str(d) for d in args.run_dirs if not d.is_dir()]
     if missing:
         sys.exit(f"error: not a run directory: {missing[0]}")
+    from torchrl_delight.study.trainers.actor_learner import trained_config
+
     try:
         for run_dir in args.run_dirs:  # every run checked before the first is evaluated
-            reversal_config(run_dir)
+            check_reversal(run_dir, trained_config(run_dir))
         print("| run | greedy error (%) | tokens right before the first error | token shares (0, 1, ...) | the reversals' |")
         print("|---|---|---|---|---|")
         for run_dir in args.run_dirs:

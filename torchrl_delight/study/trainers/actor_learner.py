@@ -245,10 +245,13 @@ def trained_config(run_dir: Path) -> DictConfig:
     return _trained_state(run_dir)[0]
 
 
-def trained_task(run_dir: Path) -> tuple[DictConfig, Task]:
+def trained_task(run_dir: Path, check: Callable[[DictConfig], None] | None = None) -> tuple[DictConfig, Task]:
     """An actor-learner run's config and task, the learner's weights those of the run's checkpoint (its last, at the
-    end of a finished run); refused as :func:`trained_config` refuses."""
+    end of a finished run); refused as :func:`trained_config` refuses, and by ``check(cfg)`` (the caller's own
+    refusal) before the task is built."""
     cfg, state = _trained_state(run_dir)
+    if check is not None:
+        check(cfg)
     task = make_task(cfg, describe_env(cfg.env))
     with torch.no_grad():
         for param, value in zip(task_parameters(task), state["member"]["params"], strict=True):
