@@ -157,7 +157,8 @@ class RescoredActor(TensorDictModuleBase):
     def __init__(self, actor: ProbabilisticActor, action_key: str = "action", log_prob_key: str = LOG_PROB_KEY):
         super().__init__()
         self.actor, self.action_key, self.log_prob_key = actor, action_key, log_prob_key
-        self.in_keys, self.out_keys = list(actor.in_keys), list(actor.out_keys)
+        self.in_keys = list(actor.in_keys)
+        self.out_keys = [*actor.out_keys, *([] if log_prob_key in actor.out_keys else [log_prob_key])]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict = self.actor(tensordict)
@@ -209,9 +210,9 @@ def make_task(cfg: DictConfig, info: dict) -> Task:
         mean = TensorDictModule(mlp(observation_size, size, env.hidden), ["observation"], ["loc"])
         scale = TensorDictModule(AddStateIndependentNormalScale(size), ["loc"], ["loc", "scale"])
         low, high = torch.tensor(info["action_low"]), torch.tensor(info["action_high"])
-        policy = RescoredActor(ProbabilisticActor(
+        policy = RescoredActor(ProbabilisticActor(  # its own log-probability is not kept: RescoredActor writes it
             TensorDictSequential(mean, scale), in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
-            distribution_kwargs={"low": low, "high": high, "tanh_loc": True}, return_log_prob=True))
+            distribution_kwargs={"low": low, "high": high, "tanh_loc": True}))
         landmine = torch.zeros(size)
     if env.id == "digits":
         from torchrl_delight.study.envs.digits import greedy_error
