@@ -205,7 +205,11 @@ def test_ray_actors_give_inline_batches_and_shut_down():
             assert torch.equal(got[key], want[key]), key
         assert_acted_with_recorded_versions(policy, versions, got)
     assert not ray.is_initialized()  # the local Ray the actors started is shut down with them
-    # Asynchronous Ray actors (a Ray of their own: the first one's CPUs were the first actors' only).
+
+
+@pytest.mark.slow  # a local Ray of their own: the one above reserved its CPUs for its actors only
+def test_asynchronous_ray_actors_record_the_version_they_acted_with():
+    pytest.importorskip("ray")
     collect_asynchronously("ray", 6)
 
 

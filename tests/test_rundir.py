@@ -96,7 +96,7 @@ def test_committed_runs_predate_a_default_that_a_full_comparison_would_refuse():
 @pytest.mark.slow
 def test_train_py_refuses_to_call_a_finished_run_of_another_eta_done(tmp_path):
     run_dir = tmp_path / "R"
-    train_command("episodes=3", "progress=false", f"hydra.run.dir={run_dir}", cwd=tmp_path, check=True)
+    train_in_process(run_dir, "episodes=3")  # the finished run the commands below find
     before = snapshot(run_dir)
     again = train_command("episodes=3", "eta=0.5", "resume=true", f"hydra.run.dir={run_dir}", cwd=tmp_path)
     assert again.returncode == 2

@@ -96,7 +96,7 @@ def test_gated_and_vanilla_configs_differ_in_the_gate_alone():
 def test_kill_and_resume_gives_the_uninterrupted_metrics(tmp_path, method, episodes):
     args = [f"method={method}", f"episodes={episodes}", "checkpoint_every=10", "progress=false"]
     full, cut = tmp_path / "full", tmp_path / "cut"
-    train_command(*args, f"hydra.run.dir={full}", check=True)
+    train_in_process(full, *args)  # the reference run: what is under test is the killed command and its resume
     process = subprocess.Popen(
         [sys.executable, str(ROOT / "train.py"), *args, f"hydra.run.dir={cut}"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
