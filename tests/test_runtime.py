@@ -1,12 +1,14 @@
-"""The training run's process settings: the deferred torch._dynamo import of its start-up."""
+"""The training run's process settings: the deferred torch._dynamo import of its start-up, and the optional
+modules recorded as absent."""
 
+import importlib.util
 import subprocess
 import sys
 import textwrap
 
 import pytest
 
-from training import ROOT, train_command
+from training import ROOT, train_command, train_in_process
 
 
 def run_fresh(code: str) -> subprocess.CompletedProcess:
@@ -95,3 +97,27 @@ def test_a_training_run_never_imports_torch_dynamo(tmp_path, monkeypatch):
     imported = {line.rsplit("|", 1)[-1].strip() for line in result.stderr.splitlines() if line.startswith("import time:")}
     assert {"tensordict", "torchrl"} <= imported
     assert "torch._dynamo" not in imported
+
+
+def test_an_absent_module_is_recorded_so_that_finding_it_is_a_lookup_and_importing_it_still_fails():
+    from torchrl_delight.study.trainers.runtime import record_absent_modules
+
+    absent, installed = "torchrl_delight_test_no_such_module", "tabnanny"  # tabnanny: stdlib, imported by nothing here
+    assert absent not in sys.modules and installed not in sys.modules
+    try:
+        assert record_absent_modules([absent, installed]) == [absent]
+        assert sys.modules[absent] is None and installed not in sys.modules
+        assert importlib.util.find_spec(absent) is None
+        with pytest.raises(ModuleNotFoundError):
+            __import__(absent)
+        assert record_absent_modules([absent]) == []  # recorded once
+    finally:
+        sys.modules.pop(absent, None)
+
+
+def test_a_training_run_records_pandas_as_absent_where_it_is_not_installed(tmp_path):
+    # TensorDict asks for pandas on each TensorDictModule output (the runtime's docstring says why this matters).
+    installed = sys.modules.get("pandas") is not None or (
+        "pandas" not in sys.modules and importlib.util.find_spec("pandas") is not None)
+    train_in_process(tmp_path, "episodes=2")
+    assert (sys.modules.get("pandas", "unrecorded") is None) is not installed

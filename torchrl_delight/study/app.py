@@ -97,9 +97,14 @@ def _train_todo(cfgs, run_dirs, actions, todo, summaries) -> None:
         with open_dict(cfgs[i]):
             cfgs[i].resume = actions[i] == "resume"
     if todo:
-        from torchrl_delight.study.trainers.runtime import deferred_torch_dynamo, return_large_blocks_to_the_os
+        from torchrl_delight.study.trainers.runtime import (
+            deferred_torch_dynamo,
+            record_absent_modules,
+            return_large_blocks_to_the_os,
+        )
 
         return_large_blocks_to_the_os()
+        record_absent_modules()
         members = [cfgs[i] for i in todo]
         dirs = [run_dirs[i] for i in todo]
         with deferred_torch_dynamo():  # the trainers import TensorDict and TorchRL; nothing here compiles

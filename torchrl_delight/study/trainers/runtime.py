@@ -64,6 +64,31 @@ def return_large_blocks_to_the_os(threshold: int = (4 << 20) + (64 << 10)) -> bo
         return False
 
 
+# Optional modules that TensorDict asks the import system for on every call of
+# ``TensorDict.from_any``, which TensorDictModule makes for each tensor it writes.
+PROBED_EVERY_CALL = ("pandas",)
+
+
+def record_absent_modules(names=PROBED_EVERY_CALL) -> list[str]:
+    """Record each of ``names`` that is not installed as absent (``None`` in ``sys.modules``).
+
+    TensorDict 0.14's ``TensorDict.from_any`` asks ``importlib.util.find_spec("pandas")``
+    each time it runs, and every TensorDictModule output goes through it. Where pandas is
+    not installed, each ask searches every ``sys.path`` entry for it (about 80 us here),
+    several times an env step: a cheetah-run actor's step and its env's step take a fifth
+    less time without it. A name that ``sys.modules`` maps to ``None`` is found absent at
+    once, and ``import`` refuses it with ``ModuleNotFoundError`` as it refuses a module
+    that is not installed, so nothing computes differently. An installed module is left
+    alone. Returns the names recorded.
+    """
+    recorded = []
+    for name in names:
+        if name not in sys.modules and importlib.util.find_spec(name) is None:
+            sys.modules[name] = None
+            recorded.append(name)
+    return recorded
+
+
 # What TensorDict and TorchRL decorate their functions with while they are imported;
 # each marks a function for torch.compile and changes nothing in eager execution.
 _COMPILE_MARKERS = ("assume_constant_result", "allow_in_graph", "disable")
