@@ -159,6 +159,22 @@ def test_startup_benchmark_times_each_command(tmp_path, monkeypatch, capsys):
     assert "| train.py, 1 DQN episode |" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # builds cheetah-run's actor (dm_control)
+def test_pandas_probe_benchmark_counts_the_actors_from_any_calls_and_times_both_sides(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import pandas_probe
+
+    results = pandas_probe.main(["--rounds", "2", "--out", str(tmp_path / "probe.json")])
+    if not results:  # pandas installed: nothing to record
+        assert "pandas is installed here" in capsys.readouterr().out
+        return
+    assert json.loads((tmp_path / "probe.json").read_text()) == results
+    assert results["from_any_calls_a_step"] >= 1  # the actor's TensorDictModules write through it
+    assert all(len(values) == 2 and min(values) > 0 for sides in results["samples"].values() for values in sides.values())
+    assert "pandas" not in sys.modules  # put back as it was
+    assert "| the actor's collection, an env step (us) |" in capsys.readouterr().out
+
+
 def test_ppo_update_benchmark_times_both_arms_with_and_without_the_speed_paths(tmp_path, monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
     import ppo_update
@@ -257,6 +273,8 @@ BAD_ARGUMENTS = {
     "kondo_update": [(["--repeats", "0"], "--repeats: 0 is not allowed: must be an integer >= 1"),
                      (["--fractions", "0.1", "1.5"], "--fractions: 1.5 is not allowed: must be a number in (0, 1]"),
                      (["--cases", "cnn"], "invalid choice: 'cnn'")],
+    "pandas_probe": [(["--rounds", "0"], "--rounds: 0 is not allowed: must be an integer >= 1"),
+                     (["--out", "probe.csv"], "probe.csv is not allowed")],
     "pg_update": [(["--envs", "0"], "--envs: 0 is not allowed"), (["--members", "two"], "--members: 'two' is not allowed: must be an integer")],
     "plain_dqn": [(["0"], "episodes: 0 is not allowed"), (["300", "-5"], "learning_starts: -5 is not allowed: must be an integer >= 0")],
     "plain_pg": [(["0"], "episodes: 0 is not allowed"), (["ten"], "'ten' is not allowed: must be an integer")],

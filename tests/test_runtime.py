@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from training import ROOT, train_command, train_in_process
+from training import ROOT, compose_config, train_command
 
 
 def run_fresh(code: str) -> subprocess.CompletedProcess:
@@ -99,25 +99,33 @@ def test_a_training_run_never_imports_torch_dynamo(tmp_path, monkeypatch):
     assert "torch._dynamo" not in imported
 
 
-def test_an_absent_module_is_recorded_so_that_finding_it_is_a_lookup_and_importing_it_still_fails():
-    from torchrl_delight.study.trainers.runtime import record_absent_modules
+def test_inside_the_block_an_absent_module_is_found_absent_at_once_and_still_refused_and_after_it_is_as_before():
+    from torchrl_delight.study.trainers.runtime import absent_modules_recorded
 
     absent, installed = "torchrl_delight_test_no_such_module", "tabnanny"  # tabnanny: stdlib, imported by nothing here
     assert absent not in sys.modules and installed not in sys.modules
-    try:
-        assert record_absent_modules([absent, installed]) == [absent]
+    with absent_modules_recorded([absent, installed]) as recorded:
+        assert recorded == [absent]
         assert sys.modules[absent] is None and installed not in sys.modules
         assert importlib.util.find_spec(absent) is None
         with pytest.raises(ModuleNotFoundError):
             __import__(absent)
-        assert record_absent_modules([absent]) == []  # recorded once
-    finally:
-        sys.modules.pop(absent, None)
+    assert absent not in sys.modules and installed not in sys.modules
 
 
-def test_a_training_run_records_pandas_as_absent_where_it_is_not_installed(tmp_path):
-    # TensorDict asks for pandas on each TensorDictModule output (the runtime's docstring says why this matters).
-    installed = sys.modules.get("pandas") is not None or (
-        "pandas" not in sys.modules and importlib.util.find_spec("pandas") is not None)
-    train_in_process(tmp_path, "episodes=2")
-    assert (sys.modules.get("pandas", "unrecorded") is None) is not installed
+def test_a_training_loop_runs_with_pandas_recorded_as_absent_where_it_is_not_installed(tmp_path, monkeypatch):
+    # TensorDict asks for pandas on each TensorDictModule output (trainers.runtime says why this matters).
+    from torchrl_delight.study import app
+
+    installed = "pandas" in sys.modules or importlib.util.find_spec("pandas") is not None
+    seen = []
+
+    def train(cfgs, run_dirs, boards):
+        seen.append(sys.modules.get("pandas", "unrecorded"))
+        return [{"episodes": 0} for _ in cfgs]
+
+    monkeypatch.setattr(app, "_trainer", lambda family: train)
+    monkeypatch.setattr(app, "_report", lambda summary, run_dir: None)
+    app._train_todo([compose_config(["episodes=2"])], [tmp_path], ["new"], [0], {})
+    assert (seen[0] is None) is not installed
+    assert sys.modules.get("pandas", "unrecorded") == "unrecorded" or installed  # put back after the loop

@@ -98,19 +98,20 @@ def _train_todo(cfgs, run_dirs, actions, todo, summaries) -> None:
             cfgs[i].resume = actions[i] == "resume"
     if todo:
         from torchrl_delight.study.trainers.runtime import (
+            absent_modules_recorded,
             deferred_torch_dynamo,
-            record_absent_modules,
             return_large_blocks_to_the_os,
         )
 
         return_large_blocks_to_the_os()
-        record_absent_modules()
         members = [cfgs[i] for i in todo]
         dirs = [run_dirs[i] for i in todo]
         with deferred_torch_dynamo():  # the trainers import TensorDict and TorchRL; nothing here compiles
             boards = [make_tensorboard(cfg, run_dir) for cfg, run_dir in zip(members, dirs)]
             train = _trainer(members[0].method.family)
-        for i, summary in zip(todo, train(members, dirs, boards)):
+        with absent_modules_recorded():  # TensorDict's probe for pandas, on every module output
+            trained = train(members, dirs, boards)
+        for i, summary in zip(todo, trained):
             summaries[i] = summary
             _report(summary, run_dirs[i])
 

@@ -69,8 +69,9 @@ def return_large_blocks_to_the_os(threshold: int = (4 << 20) + (64 << 10)) -> bo
 PROBED_EVERY_CALL = ("pandas",)
 
 
-def record_absent_modules(names=PROBED_EVERY_CALL) -> list[str]:
-    """Record each of ``names`` that is not installed as absent (``None`` in ``sys.modules``).
+@contextlib.contextmanager
+def absent_modules_recorded(names=PROBED_EVERY_CALL):
+    """Inside this block, each of ``names`` that is not installed is recorded as absent (``None`` in ``sys.modules``).
 
     TensorDict 0.14's ``TensorDict.from_any`` asks ``importlib.util.find_spec("pandas")``
     each time it runs, and every TensorDictModule output goes through it. Where pandas is
@@ -78,15 +79,20 @@ def record_absent_modules(names=PROBED_EVERY_CALL) -> list[str]:
     several times an env step: a cheetah-run actor's step and its env's step take a fifth
     less time without it. A name that ``sys.modules`` maps to ``None`` is found absent at
     once, and ``import`` refuses it with ``ModuleNotFoundError`` as it refuses a module
-    that is not installed, so nothing computes differently. An installed module is left
-    alone. Returns the names recorded.
+    that is not installed, so nothing computes differently. The entries go when the block
+    ends: code that reads a name in ``sys.modules`` as imported (scikit-learn's
+    ``is_pandas_df``) would fail on them, and a training loop calls none. An installed
+    module is left alone. Yields the names recorded.
     """
-    recorded = []
-    for name in names:
-        if name not in sys.modules and importlib.util.find_spec(name) is None:
-            sys.modules[name] = None
-            recorded.append(name)
-    return recorded
+    recorded = [name for name in names if name not in sys.modules and importlib.util.find_spec(name) is None]
+    for name in recorded:
+        sys.modules[name] = None
+    try:
+        yield recorded
+    finally:
+        for name in recorded:
+            if name in sys.modules and sys.modules[name] is None:
+                del sys.modules[name]
 
 
 # What TensorDict and TorchRL decorate their functions with while they are imported;
