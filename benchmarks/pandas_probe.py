@@ -64,7 +64,8 @@ def from_any_calls(actors) -> float:
     """``TensorDict.from_any`` calls an env step of one collection."""
     from tensordict import TensorDict
 
-    original, calls = TensorDict.from_any, [0]  # TensorDictBase's, bound to TensorDict: what TensorDictModule calls
+    own = TensorDict.__dict__.get("from_any")  # None: TensorDictBase's, which TensorDict inherits
+    original, calls = TensorDict.from_any, [0]  # bound to TensorDict: what TensorDictModule calls
 
     def counted(*args, **kwargs):
         calls[0] += 1
@@ -74,7 +75,10 @@ def from_any_calls(actors) -> float:
     try:
         actors.collect()
     finally:
-        del TensorDict.from_any  # TensorDictBase's again
+        if own is None:
+            del TensorDict.from_any
+        else:
+            TensorDict.from_any = own
     return calls[0] / FRAMES
 
 
