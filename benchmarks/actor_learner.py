@@ -279,15 +279,12 @@ LEARNER_TASKS = ("digits", "reverse")
 def learner_setup(env: str):
     """train.py's task, acting policy and optimiser for ``env=<env> method=async_dg`` (seed 0)."""
     import torch
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from throughput import job_config
 
     from torchrl_delight.study.envs import describe_env
     from torchrl_delight.study.trainers import actor_learner
 
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"env={env}", "method=async_dg", "seed=0"])
+    cfg = job_config([f"env={env}", "method=async_dg", "seed=0"])
     torch.manual_seed(0)
     info = describe_env(cfg.env)
     task = actor_learner.make_task(cfg, info)

@@ -19,6 +19,7 @@ there is nothing to record, and the script says so and stops.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.util
 import json
@@ -32,7 +33,7 @@ from benchmark_args import Parser, count, json_out, measured
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-sys.path.insert(0, str(ROOT))
+sys.path[:0] = [str(ROOT), str(HERE)]
 FRAMES = 256  # one rollout of cheetah-run's actor-learner loop
 
 
@@ -45,16 +46,13 @@ def parse_args(argv=None):
 
 def cheetah_actors():
     """The study's inline cheetah-run actor (``env=dmc_cheetah_run method=async_pg``), built as the loop builds it."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from throughput import job_config
 
     from torchrl_delight.study.actors import make_actors
     from torchrl_delight.study.envs import describe_env
     from torchrl_delight.study.trainers.actor_learner import acting_policy, make_task
 
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["env=dmc_cheetah_run", "method=async_pg", "progress=false"])
+    cfg = job_config(["env=dmc_cheetah_run", "method=async_pg"])
     task = make_task(cfg, describe_env(cfg.env))
     return make_actors("inline", functools.partial(task.make_env, first_reset=0), acting_policy(task, 0.0, 0.0, None),
                        actors=1, frames_per_batch=FRAMES, seed=0, asynchronous=False)
@@ -91,6 +89,8 @@ def main(argv=None) -> dict:
     import torch
     from tensordict import TensorDict
 
+    from torchrl_delight.study.trainers.runtime import absent_modules_recorded
+
     torch.set_num_threads(1)
     tensor, actors = torch.zeros(6), cheetah_actors()
     actors.collect()  # warm
@@ -99,16 +99,12 @@ def main(argv=None) -> dict:
         calls = from_any_calls(actors)
         for round_ in range(args.rounds):
             for side in ("asked", "recorded") if round_ % 2 == 0 else ("recorded", "asked"):
-                if side == "recorded":
-                    sys.modules["pandas"] = None
-                else:
-                    sys.modules.pop("pandas", None)
-                samples["from_any_us"][side].append(timeit.timeit(lambda: TensorDict.from_any(tensor), number=2000) / 2000 * 1e6)
-                start = time.perf_counter()
-                actors.collect()
-                samples["step_us"][side].append((time.perf_counter() - start) / FRAMES * 1e6)
+                with absent_modules_recorded() if side == "recorded" else contextlib.nullcontext():  # the loop's own
+                    samples["from_any_us"][side].append(timeit.timeit(lambda: TensorDict.from_any(tensor), number=2000) / 2000 * 1e6)
+                    start = time.perf_counter()
+                    actors.collect()
+                    samples["step_us"][side].append((time.perf_counter() - start) / FRAMES * 1e6)
     finally:
-        sys.modules.pop("pandas", None)
         actors.shutdown()
     medians = {row: {side: statistics.median(values) for side, values in sides.items()} for row, sides in samples.items()}
     results = {"measured": stamp, "rounds": args.rounds, "from_any_calls_a_step": calls, "samples": samples, "medians": medians}
