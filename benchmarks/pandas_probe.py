@@ -20,7 +20,6 @@ there is nothing to record, and the script says so and stops.
 from __future__ import annotations
 
 import contextlib
-import functools
 import importlib.util
 import json
 import statistics
@@ -42,20 +41,6 @@ def parse_args(argv=None):
     parser.add_argument("--rounds", type=count, default=7)
     parser.add_argument("--out", type=json_out, default=HERE / "pandas_probe.json")
     return parser.parse_args(argv)
-
-
-def cheetah_actors():
-    """The study's inline cheetah-run actor (``env=dmc_cheetah_run method=async_pg``), built as the loop builds it."""
-    from throughput import job_config
-
-    from torchrl_delight.study.actors import make_actors
-    from torchrl_delight.study.envs import describe_env
-    from torchrl_delight.study.trainers.actor_learner import acting_policy, make_task
-
-    cfg = job_config(["env=dmc_cheetah_run", "method=async_pg"])
-    task = make_task(cfg, describe_env(cfg.env))
-    return make_actors("inline", functools.partial(task.make_env, first_reset=0), acting_policy(task, 0.0, 0.0, None),
-                       actors=1, frames_per_batch=FRAMES, seed=0, asynchronous=False)
 
 
 def from_any_calls(actors) -> float:
@@ -88,11 +73,12 @@ def main(argv=None) -> dict:
         return {}
     import torch
     from tensordict import TensorDict
+    from throughput import cheetah_actors
 
     from torchrl_delight.study.trainers.runtime import absent_modules_recorded
 
     torch.set_num_threads(1)
-    tensor, actors = torch.zeros(6), cheetah_actors()
+    tensor, actors = torch.zeros(6), cheetah_actors(FRAMES)
     actors.collect()  # warm
     samples = {"from_any_us": {"asked": [], "recorded": []}, "step_us": {"asked": [], "recorded": []}}
     try:

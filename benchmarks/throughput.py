@@ -65,6 +65,20 @@ def job_config(overrides: list[str]):
         return compose(config_name="config", overrides=["progress=false", "checkpoint_every=0", *overrides])
 
 
+def cheetah_actors(frames_per_batch: int):
+    """The study's inline cheetah-run actor (``env=dmc_cheetah_run method=async_pg``), built as the loop builds it."""
+    import functools
+
+    from torchrl_delight.study.actors import make_actors
+    from torchrl_delight.study.envs import describe_env
+    from torchrl_delight.study.trainers.actor_learner import acting_policy, make_task
+
+    cfg = job_config(["env=dmc_cheetah_run", "method=async_pg"])
+    task = make_task(cfg, describe_env(cfg.env))
+    return make_actors("inline", functools.partial(task.make_env, first_reset=0), acting_policy(task, 0.0, 0.0, None),
+                       actors=1, frames_per_batch=frames_per_batch, seed=0, asynchronous=False)
+
+
 def pipeline(overrides: list[str]) -> list[dict]:
     """Run train.py's job in-process; returns its metrics rows."""
     cfg = job_config(overrides)

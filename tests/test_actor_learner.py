@@ -567,3 +567,35 @@ def test_a_continuous_actor_records_the_log_prob_the_learner_recomputes_of_a_sat
         assert (1 - out["action"].abs() < 1e-5).any()  # some components at the clamp
         gaps[name] = (bare.get_dist(out).log_prob(out["action"]) - out["action_log_prob"]).abs().max().item()
     assert gaps["bare"] > 0.1 and gaps["rescored"] < 1e-5
+
+
+def test_a_continuous_actor_draws_what_its_own_forward_then_rescoring_gives_bitwise(monkeypatch):
+    """Sampling, the actor builds one distribution a step; every other exploration type, and the reference, run
+    the actor's own forward and score the action with a distribution built afresh."""
+    from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, TensorDictSequential
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from torchrl.modules import ProbabilisticActor, TanhNormal
+
+    torch.manual_seed(0)
+    mean = TensorDictModule(actor_learner.mlp(3, 2, 8), ["observation"], ["loc"])
+    scale = TensorDictModule(AddStateIndependentNormalScale(2, init_value=2.0), ["loc"], ["loc", "scale"])
+    actor = actor_learner.RescoredActor(ProbabilisticActor(
+        TensorDictSequential(mean, scale), in_keys=["loc", "scale"], out_keys=["action"], distribution_class=TanhNormal,
+        distribution_kwargs={"low": torch.tensor([-1.0, 0.0]), "high": torch.tensor([1.0, 3.0]), "tanh_loc": True}))
+    states = TensorDict({"observation": 4 * torch.randn(256, 3)}, [256])
+    built, init = [], TanhNormal.__init__
+    monkeypatch.setattr(TanhNormal, "__init__", lambda self, *args, **kwargs: built.append(1) or init(self, *args, **kwargs))
+    for exploration, distributions in ((ExplorationType.RANDOM, 1), (ExplorationType.DETERMINISTIC, 2)):
+        outs, streams = {}, {}
+        for name, step in (("forward", actor), ("reference", actor.forward_then_rescore)):
+            torch.manual_seed(1)
+            built.clear()
+            with set_exploration_type(exploration), torch.no_grad():
+                outs[name] = step(states.clone())
+            streams[name] = torch.get_rng_state()
+            assert len(built) == (distributions if name == "forward" else 2)
+        assert set(outs["forward"].keys()) == set(outs["reference"].keys()) == {"observation", "loc", "scale", "action", "action_log_prob"}
+        assert all(torch.equal(outs["forward"][key], outs["reference"][key]) for key in outs["reference"].keys())
+        assert torch.equal(streams["forward"], streams["reference"])  # the same draws taken from the stream
+        if exploration is ExplorationType.RANDOM:  # saturated actions: a score from the pre-tanh draw would differ
+            assert (1 - outs["forward"]["action"][:, 0].abs() < 1e-5).any()

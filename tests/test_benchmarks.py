@@ -175,6 +175,22 @@ def test_pandas_probe_benchmark_counts_the_actors_from_any_calls_and_times_both_
     assert "| the actor's collection, an env step (us) |" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # builds cheetah-run's actor (dm_control) twice
+def test_acting_draw_benchmark_times_both_sampling_steps_on_equal_batches(tmp_path, monkeypatch, capsys):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    import acting_draw
+
+    from torchrl_delight.study.trainers.actor_learner import RescoredActor
+
+    own = RescoredActor.draw
+    results = acting_draw.main(["--rounds", "2", "--out", str(tmp_path / "draw.json")])
+    assert json.loads((tmp_path / "draw.json").read_text()) == results
+    assert results["batches_equal"] is True  # the two steps act alike
+    assert all(len(values) == 2 and min(values) > 0 for values in results["samples_us"].values())
+    assert RescoredActor.draw is own  # put back
+    assert "| cheetah-run, inline, 256 steps a round |" in capsys.readouterr().out
+
+
 def test_ppo_update_benchmark_times_both_arms_with_and_without_the_speed_paths(tmp_path, monkeypatch, capsys):
     monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
     import ppo_update
@@ -256,6 +272,8 @@ BENCHMARKS = ROOT / "benchmarks"
 SCRIPTS = sorted(p.stem for p in BENCHMARKS.glob("*.py") if 'if __name__ == "__main__"' in p.read_text())
 REPEATS_0 = "argument --repeats: 0 is not allowed: must be an integer >= 1"
 BAD_ARGUMENTS = {
+    "acting_draw": [(["--rounds", "0"], "--rounds: 0 is not allowed: must be an integer >= 1"),
+                    (["--out", "draw.csv"], "draw.csv is not allowed")],
     "actor_learner": [(["--updates", "0"], "--updates: 0 is not allowed: must be an integer >= 1"),
                       (["--backends", "threads"], "invalid choice: 'threads'"),
                       (["--out", "/no/such/dir/actor_learner.json"], "must be a .json file in an existing directory")],

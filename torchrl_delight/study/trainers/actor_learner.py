@@ -36,6 +36,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 from torchrl.objectives.utils import distance_loss
 
@@ -152,6 +153,11 @@ class RescoredActor(TensorDictModuleBase):
     (within about 1e-6 of the bound, where every draw beyond maps to one float32 action) no longer carries;
     recomputed from such an action it differs (by up to 0.7 nats a step on cheetah-run), and the ratio of a
     fresh action would not be 1.
+
+    Sampling (``ExplorationType.RANDOM``, as a collector acts), :meth:`draw` builds the distribution once and
+    draws from it as the actor's own forward does (``rsample``): the same actions and log-probabilities bitwise
+    as :meth:`forward_then_rescore`, which any other exploration type runs, with one distribution fewer a step
+    (``benchmarks/acting_draw.py`` times both).
     """
 
     def __init__(self, actor: ProbabilisticActor, action_key: str = "action", log_prob_key: str = LOG_PROB_KEY):
@@ -161,10 +167,26 @@ class RescoredActor(TensorDictModuleBase):
         self.out_keys = [*actor.out_keys, *([] if log_prob_key in actor.out_keys else [log_prob_key])]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if exploration_type() is ExplorationType.RANDOM:
+            return self.draw(tensordict)
+        return self.forward_then_rescore(tensordict)
+
+    def forward_then_rescore(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The actor's own forward, then the stored action scored by a distribution built afresh."""
         tensordict = self.actor(tensordict)
         with torch.no_grad():  # from the parameters the actor wrote (loc, scale): no second pass of its network
             log_prob = self.actor.build_dist_from_params(tensordict).log_prob(tensordict.get(self.action_key))
         tensordict.set(self.log_prob_key, log_prob)
+        return tensordict
+
+    def draw(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """A random action, as :meth:`forward_then_rescore` draws it, from one distribution."""
+        tensordict = self.actor.get_dist_params(tensordict)
+        dist = self.actor.build_dist_from_params(tensordict)
+        action = dist.rsample()
+        tensordict.set(self.action_key, action)
+        with torch.no_grad():  # TanhNormal's transforms cache nothing (cache_size=0): the stored action is inverted
+            tensordict.set(self.log_prob_key, dist.log_prob(action))
         return tensordict
 
     def get_dist(self, tensordict: TensorDictBase):
