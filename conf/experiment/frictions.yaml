@@ -5,7 +5,7 @@
 # the supervised floor) under each friction (+friction=<task>-<friction>: conf/friction/, each sets the
 # task, its budget and the actors.* options). The default sweep is the digits grid, each friction alone at
 # four strengths (lag 0, 10, 100, 1000 learner updates, fixed and uniform; buggy 0, 0.01, 0.1, 0.3; reward
-# noise 0, 0.05, 0.1, 0.2), 8 arms x 13 settings x 5 seeds, 3,000 learner updates of 100 images a run:
+# noise 0, 0.05, 0.1, 0.2), 8 arms x 13 settings x 10 seeds, 3,000 learner updates of 100 images a run:
 #   python train.py -m +experiment=frictions                                         # the digits grid
 #   python train.py -m +experiment=frictions +friction=digits-none,digits-lag10,digits-lag100,digits-lag1000
 #   python train.py -m +experiment=frictions seed=0,1,2,3,4 +arm=async_dg-eta1,async_dg-eta0.01,async_pg,async_is,async_is_uncapped,async_ppo \
@@ -16,7 +16,11 @@
 #       reverse-kappa1-lag10,reverse-kappa1-landmines0.1-prob1,reverse-kappa1-noise0.1,reverse-kappa1-discovery0.01-prob1,\
 #       reverse-kappa1-landmines0.1-discovery0.01-prob1
 #   python train.py -m +experiment=frictions +arm=async_dg-eta1,async_dg-eta0.01,async_pg,async_is,async_is_uncapped,async_ppo,async_vtrace \
-#       +friction=cartpole-none,cartpole-lag10,cartpole-lag100,cheetah-none,cheetah-lag10,cheetah-lag100
+#       +friction=cartpole-none,cartpole-lag10,cartpole-lag100
+#   python train.py -m +experiment=frictions seed=0,1,2 +arm=async_dg-eta1,async_pg,async_is,async_ppo,async_vtrace \
+#       +friction=cheetah-none,cheetah-lag10,cheetah-lag100
+# (10 seeds a cell where a run takes seconds to a minute, digits and CartPole; 5 on token reversal, 3 at its harder
+# sizes and on cheetah-run, whose runs take 6-15 minutes: docs/results.md says what was cut.)
 # (reverse-all-landmines-prob1 records the injected answers with probability 1, egg's convention, where the others record
 # the actor policy's own log-probability; reverse-kappa1-* train on egg's shaped reward, the others on exact reversals; token reversal has no critic, so no V-trace there; the supervised floor is the digits bandit's only;
 # cheetah-run needs the dmc extra; reverse-kappa1-landmines0.1-prob1-exclude-baseline and -exclude-loss are diagnostics of the
@@ -35,7 +39,7 @@ hydra:
     subdir: ${setting}/${method.name}/eta=${eta}/seed=${seed}
   sweeper:
     params:
-      seed: range(0,5)
+      seed: range(0,10)
       +friction: >-
         digits-none,digits-lag10,digits-lag100,digits-lag1000,digits-uniform10,digits-uniform100,digits-uniform1000,
         digits-buggy0.01,digits-buggy0.1,digits-buggy0.3,digits-noise0.05,digits-noise0.1,digits-noise0.2
