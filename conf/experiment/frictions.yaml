@@ -19,8 +19,8 @@
 #       +friction=cartpole-none,cartpole-lag10,cartpole-lag100
 #   python train.py -m +experiment=frictions seed=0,1,2 +arm=async_dg-eta1,async_pg,async_is,async_ppo,async_vtrace \
 #       +friction=cheetah-none,cheetah-lag10,cheetah-lag100
-# (10 seeds a cell where a run takes seconds to a minute, digits and CartPole; 5 on token reversal, 3 at its harder
-# sizes and on cheetah-run, whose runs take 6-15 minutes: docs/results.md says what was cut.)
+# (10 seeds a cell by default; the study's results have 10 on digits, 5 on CartPole and token reversal, 3 at reversal's
+# harder sizes and on cheetah-run, whose runs take 6-15 minutes: docs/results.md, "Cut for time", says what was cut.)
 # (reverse-all-landmines-prob1 records the injected answers with probability 1, egg's convention, where the others record
 # the actor policy's own log-probability; reverse-kappa1-* train on egg's shaped reward, the others on exact reversals; token reversal has no critic, so no V-trace there; the supervised floor is the digits bandit's only;
 # cheetah-run needs the dmc extra; reverse-kappa1-landmines0.1-prob1-exclude-baseline and -exclude-loss are diagnostics of the
