@@ -19,7 +19,7 @@
 #       +friction=cartpole-none,cartpole-lag10,cartpole-lag100
 #   python train.py -m +experiment=frictions seed=0,1,2 +arm=async_dg-eta1,async_pg,async_is,async_ppo,async_vtrace \
 #       +friction=cheetah-none,cheetah-lag10,cheetah-lag100
-# (10 seeds a cell by default; the study's results have 10 on digits, 5 on CartPole and token reversal, 3 at reversal's
+# (10 seeds a cell by default; the results have 10 on digits (5 at reward noise 0.05, 0.2), 5 on CartPole and reversal, 3 at its
 # harder sizes and on cheetah-run, whose runs take 6-15 minutes: docs/results.md, "Cut for time", says what was cut.)
 # (reverse-all-landmines-prob1 records the injected answers with probability 1, egg's convention, where the others record
 # the actor policy's own log-probability; reverse-kappa1-* train on egg's shaped reward, the others on exact reversals; token reversal has no critic, so no V-trace there; the supervised floor is the digits bandit's only;
