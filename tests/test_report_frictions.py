@@ -267,13 +267,12 @@ def test_every_friction_setting_is_named_by_its_file_and_each_shaped_one_checks(
     assert checked.actions == {"new": len(shaped)}
 
 
+@pytest.mark.slow  # 1,040 configs checked, about 10-15 s
 def test_the_frictions_preset_checks_every_run_it_would_train(tmp_path):
     # digits: 13 settings (none; lag 10, 100, 1000 fixed and uniform; buggy 0.01, 0.1, 0.3; noise 0.05, 0.1, 0.2)
-    # x 8 arms, each its own run directory (one seed here; the seed is the run directory's last part)
-    one_seed = check(["-m", "+experiment=frictions", "seed=0", f"hydra.sweep.dir={tmp_path}"], CONFIG_DIR)
-    assert one_seed.actions == {"new": 13 * 8}
-    assert OmegaConf.load(CONFIG_DIR / "experiment" / "frictions.yaml").hydra.sweeper.params.seed == "range(0,10)"
-    assert check_command_line(["-m", "+experiment=frictions", "+friction=digits-none", "seed=0,1"], CONFIG_DIR) == 16
+    # x 8 arms x 10 seeds, each its own run directory
+    assert check(["-m", "+experiment=frictions", f"hydra.sweep.dir={tmp_path}"], CONFIG_DIR).actions == {"new": 13 * 8 * 10}
+    assert check_command_line(["-m", "+experiment=frictions", "+friction=digits-none", "seed=0"], CONFIG_DIR) == 8
 
 
 def test_recording_injected_answers_sets_a_run_apart_but_is_not_a_friction():
